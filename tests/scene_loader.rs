@@ -290,16 +290,42 @@ fn malformed_toml_reports_the_line() {
 }
 
 #[test]
-fn unknown_key_is_named_with_its_line() {
+fn unknown_keys_are_warnings_naming_table_and_line() {
+    let dir = tempdir();
+    let extra = "[materials.m]\ntype = \"diffuse\"\nalbedo = 0.5\nalbdo = 0.2\n\
+                 [[shape]]\ntype = \"box\"\nmaterial = \"m\"\ncolour = 1\n\
+                 transform = { scale = 2, rotat = [0, 90, 0] }\n";
+    let loaded = load_with(dir.path(), extra).unwrap();
+    let toml = format!("{BASE}\n{extra}");
+    let line_of = |key: &str| toml.lines().position(|l| l.starts_with(key)).unwrap() + 1;
+    let expect = [
+        (line_of("albdo"), "`albdo` in materials.m"),
+        (line_of("colour"), "`colour` in shape[0]"),
+        (line_of("transform"), "`rotat` in shape[0].transform"),
+    ];
+    assert_eq!(loaded.warnings.len(), expect.len(), "{:?}", loaded.warnings);
+    for (warning, (line, what)) in loaded.warnings.iter().zip(expect) {
+        assert_contains(warning, &[&format!("scene.toml:{line}:"), "unknown key", what, "ignored"]);
+    }
+    // The known keys were still read.
+    let Material::Diffuse { albedo } = loaded.data.materials[0] else { panic!("not diffuse") };
+    assert_eq!(albedo, Vec3::splat(0.5));
+    assert_eq!(loaded.data.meshes.len(), 1);
+
+    // A clean file has no warnings.
+    assert!(load_with(dir.path(), "").unwrap().warnings.is_empty());
+}
+
+#[test]
+fn misspelled_required_key_is_an_error_that_names_the_misspelling() {
     let dir = tempdir();
     let toml = BASE.replace("fov = 40", "fovv = 40");
     let line = toml.lines().position(|l| l.starts_with("fovv")).unwrap() + 1;
     let err = load_err(dir.path(), &toml);
-    assert_contains(&err, &[&format!("scene.toml:{line}:"), "unknown field", "fovv"]);
-
-    let err =
-        load_err(dir.path(), &format!("{BASE}\n[materials.m]\ntype = \"diffuse\"\nalbdo = 0.5\n"));
-    assert_contains(&err, &["scene.toml", "albdo"]);
+    assert_contains(
+        &err,
+        &["scene.toml:", "missing field `fov`", &format!("`fovv` on line {line}")],
+    );
 }
 
 #[test]
@@ -766,4 +792,29 @@ fn environment_and_directional_lights_are_loaded() {
         LightData::Directional { direction: Vec3::NEG_Y, irradiance: Vec3::new(1.0, 2.0, 3.0) }
     );
     assert_eq!(scene.lights[2], LightData::Environment { radiance: Vec3::splat(0.5) });
+}
+
+#[test]
+fn points_beyond_the_coordinate_limit_are_rejected() {
+    let dir = tempdir();
+    let shape = |body: &str| {
+        format!("[materials.m]\ntype = \"diffuse\"\nalbedo = 0.5\n[[shape]]\nmaterial = \"m\"\n{body}\n")
+    };
+    // Within the limit before the transform, beyond it after.
+    let err = load_with(
+        dir.path(),
+        &shape(
+            "type = \"box\"\ntransform = { scale = [1e13, 1, 1], translate = [9.99999e17, 0, 0] }",
+        ),
+    )
+    .unwrap_err()
+    .to_string();
+    assert_contains(&err, &["shape[0]", "beyond", "1e18"]);
+    let err =
+        load_with(dir.path(), &shape("type = \"sphere\"\nradius = 2e18")).unwrap_err().to_string();
+    assert_contains(&err, &["shape[0]", "sphere reaches beyond"]);
+    let toml = BASE.replace("position = [0, 0, -5]", "position = [0, 0, -1e19]");
+    assert_contains(&load_err(dir.path(), &toml), &["camera.position", "within"]);
+    // Large but representable scenes still load.
+    load_with(dir.path(), &shape("type = \"box\"\ntransform = { scale = 1e11 }")).unwrap();
 }

@@ -187,7 +187,6 @@ fn generate_entries_are_validated() {
     assert_error(&terrain("triangles = 1"), &["generate[0].triangles", "2", "50000000", "1"]);
     assert_error(&terrain("triangles = 50_000_001"), &["generate[0].triangles", "50000001"]);
     assert_error(&terrain("triangles = -5"), &["scene.toml:"]);
-    assert_error(&terrain("triangles = 100\nroughnes = 0.5"), &["unknown field", "roughnes"]);
     assert_error(&terrain("triangles = 100\nroughness = 1.0"), &["generate[0].roughness"]);
     assert_error(&terrain("triangles = 100\noctaves = 0"), &["generate[0].octaves"]);
     assert_error(&terrain("triangles = 100\nfrequency = nan"), &["generate[0].frequency"]);

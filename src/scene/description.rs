@@ -1,9 +1,10 @@
 //! The scene file (`scene.toml`) as written: serde types mirroring the TOML, before any
-//! validation. Every table rejects unknown keys, so a typo is an error naming the key.
+//! validation. Unknown keys are ignored here and reported as warnings by
+//! [`super::unknown_keys`].
 //! `docs/scene-format.md` documents each key; [`super::loader`] validates and resolves.
 
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize, Serializer};
 use std::collections::BTreeMap;
 use std::fmt;
 
@@ -14,6 +15,12 @@ pub struct Triple(pub [f32; 3]);
 
 impl Triple {
     pub const ONE: Triple = Triple([1.0; 3]);
+}
+
+impl Serialize for Triple {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        self.0.serialize(serializer)
+    }
 }
 
 impl<'de> Deserialize<'de> for Triple {
@@ -76,8 +83,7 @@ fn default_tint() -> Triple {
 }
 
 /// The whole `scene.toml`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 pub struct SceneFile {
     /// Defaults to the scene folder's name (or the file stem for other `.toml` files).
     pub name: Option<String>,
@@ -101,8 +107,7 @@ pub struct SceneFile {
     pub generators: Vec<GenerateDesc>,
 }
 
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 pub struct CameraDesc {
     pub position: [f32; 3],
     pub look_at: [f32; 3],
@@ -114,8 +119,8 @@ pub struct CameraDesc {
 }
 
 /// `[materials.NAME]`: one of the renderer's material models.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "kebab-case")]
 pub enum MaterialDesc {
     Diffuse {
         albedo: Triple,
@@ -142,8 +147,7 @@ pub enum MaterialDesc {
 
 /// `transform = { scale = …, rotate = […], translate = […] }`: scale, then rotate about X,
 /// Y, Z (degrees), then translate.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 pub struct TransformDesc {
     pub scale: Option<Triple>,
     pub rotate: Option<[f32; 3]>,
@@ -151,8 +155,7 @@ pub struct TransformDesc {
 }
 
 /// `[[mesh]]`: triangles from an OBJ file.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 pub struct MeshDesc {
     /// OBJ path, relative to the scene file.
     pub file: String,
@@ -169,8 +172,8 @@ pub struct MeshDesc {
 }
 
 /// `[[shape]]`: a built-in shape.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "kebab-case")]
 pub enum ShapeDesc {
     Sphere {
         name: Option<String>,
@@ -213,7 +216,7 @@ pub enum ShapeDesc {
 }
 
 /// Which ends of a [`ShapeDesc::Cone`] are closed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Caps {
     #[default]
@@ -244,8 +247,8 @@ impl ShapeDesc {
 }
 
 /// `[[light]]`: a light that is not a surface.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "kebab-case")]
 pub enum LightDesc {
     Point { position: [f32; 3], intensity: Triple },
     Directional { direction: [f32; 3], irradiance: Triple },
@@ -270,8 +273,8 @@ fn default_waves() -> u32 {
 
 /// `[[generate]]`: a mesh generated at load time, in the xz plane centred at the origin and
 /// facing +y before `transform`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "kebab-case")]
 pub enum GenerateDesc {
     /// A fractal height field.
     Terrain {

@@ -4,8 +4,8 @@
 //! [`super::shapes`], generated meshes (`[[generate]]`) in [`super::generate`].
 //!
 //! Every problem is an error naming the file and, where known, the line (TOML syntax and
-//! unknown keys, OBJ/MTL statements) or the key (`camera.fov`, `shape[2].radius`, …).
-//! Recoverable oddities (unsupported MTL statements, rescaled glossy materials, …) are
+//! OBJ/MTL statements) or the key (`camera.fov`, `shape[2].radius`, …).
+//! Recoverable oddities (unknown keys, unsupported MTL statements, rescaled glossy materials, …) are
 //! warnings: [`load_scene`] prints them to stderr, [`load_scene_with_warnings`] returns them.
 
 use super::description::{
@@ -18,6 +18,7 @@ use super::obj::{self, line_of_offset, ObjOptions};
 use super::shapes::{
     self, LocalMesh, Transform, DEFAULT_CONE_SEGMENTS, DEFAULT_SPHERE_TESSELLATION,
 };
+use super::unknown_keys;
 use super::{CameraData, LightData, MaterialId, Mesh, SceneData, SceneError, Sphere};
 use crate::material::Material;
 use crate::spectrum::Rgb;
@@ -26,6 +27,11 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+
+/// Largest coordinate magnitude of any point after transforms. Embree and the MIS code square
+/// distances in f32 (max ≈ 3.4e38), so points much farther out overflow to infinity; Embree
+/// 3 has been seen to abort on rays from such points.
+pub const MAX_COORDINATE: f32 = 1.0e18;
 
 /// Largest scene file read.
 pub const MAX_TOML_BYTES: u64 = 16 << 20;
@@ -221,6 +227,12 @@ pub(crate) fn make_glossy(
     }
 }
 
+/// `name` of serde's "missing field `name`" message.
+fn missing_field(message: &str) -> Option<&str> {
+    let rest = message.strip_prefix("missing field `")?;
+    rest.split('`').next()
+}
+
 fn load_into(
     path: &Path,
     options: &LoadOptions,
@@ -233,7 +245,13 @@ fn load_into(
         SceneError::parse(&toml_path, line_of_offset(bytes, e.valid_up_to()), "not valid UTF-8")
     })?;
     let file: SceneFile = toml::from_str(text).map_err(|e| {
-        let message = e.message().trim().to_string();
+        let mut message = e.message().trim().to_string();
+        if let Some(missing) = missing_field(&message).map(str::to_string) {
+            for (key, line) in unknown_keys::misspellings_of(text, &missing) {
+                let at = line.map(|l| format!(" on line {l}")).unwrap_or_default();
+                message.push_str(&format!(" (is `{key}`{at} a misspelling of `{missing}`?)"));
+            }
+        }
         match e.span() {
             Some(span) => {
                 SceneError::parse(&toml_path, line_of_offset(text.as_bytes(), span.start), message)
@@ -241,6 +259,9 @@ fn load_into(
             None => SceneError::invalid(&toml_path, message),
         }
     })?;
+    for unknown in unknown_keys::unknown_keys(text, &file) {
+        warnings.warn(unknown.message(&toml_path));
+    }
     let name = file.name.clone().unwrap_or_else(|| default_scene_name(&toml_path));
     let base_dir = toml_path.parent().map(Path::to_path_buf).unwrap_or_default();
     let mut builder = Builder {
@@ -301,10 +322,12 @@ impl Builder<'_> {
 
     fn vec3(&self, key: &str, v: [f32; 3]) -> Result<Vec3, SceneError> {
         let v = Vec3::from(v);
-        if v.is_finite() {
-            Ok(v)
-        } else {
+        if !v.is_finite() {
             Err(self.err(key, format!("must be finite, got {v}")))
+        } else if v.abs().max_element() > MAX_COORDINATE {
+            Err(self.err(key, format!("must be within ±{MAX_COORDINATE:e}, got {v}")))
+        } else {
+            Ok(v)
         }
     }
 
@@ -621,6 +644,12 @@ impl Builder<'_> {
         if local.positions.iter().any(|p| !p.is_finite()) {
             return Err(self.err(key, format!("'{name}': transformed positions are not finite")));
         }
+        if let Some(p) = local.positions.iter().find(|p| p.abs().max_element() > MAX_COORDINATE) {
+            return Err(self.err(
+                key,
+                format!("'{name}': transformed position {p} is beyond ±{MAX_COORDINATE:e}"),
+            ));
+        }
         if let Some(normals) = &local.normals {
             if normals.iter().any(|n| *n == Vec3::ZERO || !n.is_finite()) {
                 local.normals = None;
@@ -668,6 +697,12 @@ impl Builder<'_> {
                     let radius = radius * s;
                     if !center.is_finite() || !radius.is_finite() || radius <= 0.0 {
                         return Err(self.err(&key, "the transformed sphere is not finite"));
+                    }
+                    if center.abs().max_element() + radius > MAX_COORDINATE {
+                        return Err(self.err(
+                            &key,
+                            format!("the transformed sphere reaches beyond ±{MAX_COORDINATE:e}"),
+                        ));
                     }
                     self.spheres.push(Sphere { name, center, radius, material, emission });
                     return Ok(());

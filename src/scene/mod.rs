@@ -9,6 +9,7 @@ pub mod generate;
 pub mod loader;
 pub mod obj;
 pub mod shapes;
+pub mod unknown_keys;
 
 pub use data::*;
 pub use error::SceneError;
