@@ -633,14 +633,8 @@ impl VcmPass<'_> {
         // Density of the camera choosing this direction, per pixel, converted to area at p.
         let pixel_pdf_w = camera.pdf_w(-dir) * camera.pixel_count() as f32;
         let camera_pdf_a = pixel_pdf_w * cos_to_camera / d2;
-        let w = match weight {
-            Some(weight) if !self.engine.light_trace_only => {
-                weight(camera_pdf_a, pixel_pdf_w, distance)
-            }
-            _ => 1.0,
-        };
-        let contribution = v.throughput * f * (w * camera_pdf_a / self.k.light_path_count);
-        if contribution == Rgb::ZERO || !contribution.is_finite() {
+        let unweighted = v.throughput * f * (camera_pdf_a / self.k.light_path_count);
+        if unweighted == Rgb::ZERO || !unweighted.is_finite() {
             return;
         }
         rays.shadow += 1;
@@ -653,6 +647,17 @@ impl VcmPass<'_> {
             distance: 0.0,
         };
         if self.scene.occluded(&origin.spawn_shadow(dir, distance)) {
+            return;
+        }
+        // Weighed only when visible: the general heuristics' weights cost more than the ray.
+        let w = match weight {
+            Some(weight) if !self.engine.light_trace_only => {
+                weight(camera_pdf_a, pixel_pdf_w, distance)
+            }
+            _ => 1.0,
+        };
+        let contribution = unweighted * w;
+        if contribution == Rgb::ZERO || !contribution.is_finite() {
             return;
         }
         let (x, y) = (raster.x as u32, raster.y as u32);
@@ -900,6 +905,11 @@ impl VcmPass<'_> {
         }
         let cos_to_light = ls.wi.dot(surface.shading_normal).abs();
         let bsdf_fwd_w = if ls.delta { 0.0 } else { eval.pdf_w_fwd };
+        // Visibility first: the general heuristics' weights cost more than a shadow ray.
+        rays.shadow += 1;
+        if self.scene.occluded(&surface.spawn_shadow(ls.wi, ls.distance)) {
+            return Rgb::ZERO;
+        }
         let weight = if self.general() {
             scratch.next_event(at.view, &ls, light, pick, cos_to_light, bsdf_fwd_w, eval.pdf_w_rev);
             scratch.weight(self, Technique::Connection { s: at.view.len() })
@@ -920,12 +930,7 @@ impl VcmPass<'_> {
                 eval.pdf_w_rev,
             )
         };
-        let contribution = eval.f * ls.arriving * (weight * cos_to_light / (pick * ls.pdf_w));
-        rays.shadow += 1;
-        if self.scene.occluded(&surface.spawn_shadow(ls.wi, ls.distance)) {
-            return Rgb::ZERO;
-        }
-        contribution
+        eval.f * ls.arriving * (weight * cos_to_light / (pick * ls.pdf_w))
     }
 
     /// Connections to the vertices of this pixel's light sub-path [tech. rep. (40)-(41)].
@@ -969,6 +974,17 @@ impl VcmPass<'_> {
             let geometry = cos_camera * cos_light / d2;
             let camera_pdf_a = camera_eval.pdf_w_fwd * cos_light / d2;
             let light_pdf_a = light_eval.pdf_w_fwd * cos_camera / d2;
+            let unweighted = camera_eval.f * light_eval.f * v.throughput * geometry;
+            if unweighted == Rgb::ZERO || !unweighted.is_finite() {
+                continue;
+            }
+            let shadow = surface.spawn_shadow(dir, distance);
+            rays.shadow += 1;
+            // Visibility before the weight (the general heuristics' weights cost more than a
+            // shadow ray), except for packets, which trace the whole batch at the end.
+            if batch.is_none() && self.scene.occluded(&shadow) {
+                continue;
+            }
             let weight = if self.general() {
                 let link = Link {
                     distance,
@@ -992,16 +1008,13 @@ impl VcmPass<'_> {
                     light_eval.pdf_w_rev,
                 )
             };
-            let contribution = camera_eval.f * light_eval.f * v.throughput * (weight * geometry);
-            if contribution == Rgb::ZERO || !contribution.is_finite() {
+            let contribution = unweighted * weight;
+            if !contribution.is_finite() {
                 continue;
             }
-            rays.shadow += 1;
-            let shadow = surface.spawn_shadow(dir, distance);
             match batch.as_mut() {
                 Some(batch) => batch.push(shadow, contribution, self.scene),
-                None if !self.scene.occluded(&shadow) => sum += contribution,
-                None => {}
+                None => sum += contribution,
             }
         }
         sum + batch.map_or(Rgb::ZERO, |b| b.finish(self.scene))

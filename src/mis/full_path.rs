@@ -163,18 +163,25 @@ impl FullPath {
         if !self.is_valid(technique, set) {
             return 0.0;
         }
-        let v = &self.vertices;
+        let v = &self.vertices[..];
         let k = self.segments();
+        let reuse = &reuse[..=k];
+        // The technique's own term is picked up in the walk (it is valid, so it is a term).
+        let (this_s, this_merge) = match technique {
+            Technique::Connection { s } => (s, None),
+            Technique::Merge { i } => (0, Some(i)),
+        };
         // suffix[s] = Π_{i=s}^{k} p←_i for s in 1..=k+1; the prefix Π_{i=1}^{s−1} p→_i is
         // accumulated while walking s upwards. Validity is inlined from `is_valid`: this loop
         // runs for every connection and merge of the general heuristics.
         scratch.clear();
         scratch.resize(k + 2, 1.0);
-        let suffix = scratch;
+        let suffix = &mut scratch[..k + 2];
         for s in (1..=k).rev() {
             suffix[s] = suffix[s + 1] * v[s].pdf_light_a;
         }
         let mut total = 0.0;
+        let mut this = 0.0;
         let mut prefix = 1.0f64;
         for s in 1..=k + 1 {
             if s >= 2 {
@@ -188,28 +195,24 @@ impl FullPath {
             } else {
                 set.connections && !v[s - 1].delta && !v[s].delta
             };
+            let term = if s == 1 { setup.light_paths * connection } else { connection };
             if valid {
-                total += if s == 1 { setup.light_paths * connection } else { connection };
+                total += term;
+            }
+            if s == this_s {
+                this = term;
             }
             // A merge at x_i samples x_0 … x_i from the camera and x_i … x_k from the light:
             // the connection with s = i + 1 camera vertices, times p←_i and π r².
             let i = s - 1;
             if i >= 1 && i < k && set.merges && !v[i].delta {
-                total += reuse[i] * connection * v[i].pdf_light_a * setup.merge_area;
+                let term = reuse[i] * connection * v[i].pdf_light_a * setup.merge_area;
+                total += term;
+                if this_merge == Some(i) {
+                    this = term;
+                }
             }
         }
-        let this = {
-            let (s, merge) = match technique {
-                Technique::Connection { s } => (s, None),
-                Technique::Merge { i } => (i + 1, Some(i)),
-            };
-            let connection = (1..s).map(|i| v[i].pdf_camera_a).product::<f64>() * suffix[s];
-            match merge {
-                Some(i) => reuse[i] * connection * v[i].pdf_light_a * setup.merge_area,
-                None if s == 1 => setup.light_paths * connection,
-                None => connection,
-            }
-        };
         if total > 0.0 && total.is_finite() {
             this / total
         } else {
