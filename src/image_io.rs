@@ -156,6 +156,8 @@ pub enum ImageError {
     NoSums { path: PathBuf, channel: String },
     #[error("{}: sum layers: {problem}", .path.display())]
     InvalidSums { path: PathBuf, problem: String },
+    #[error("{}: extra channel {channel}: {problem}", .path.display())]
+    InvalidChannel { path: PathBuf, channel: String, problem: String },
 }
 
 fn list_or_none(items: &[String]) -> String {
@@ -335,6 +337,62 @@ pub fn write_exr(
     let attributes = layer_attributes(meta);
     let layer =
         Layer::new((width, image.height as usize), attributes, Encoding::SMALL_LOSSLESS, channels);
+    let exr_image = exr::prelude::Image::from_layer(layer);
+    write_atomically(path, |w| {
+        exr_image
+            .write()
+            .to_buffered(w)
+            .map_err(|e| ImageError::Exr { path: path.to_path_buf(), source: e })
+    })
+}
+
+/// A named single-channel layer beside an image's RGB (`LAYER.CHANNEL`, e.g. `reuse.Y`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExtraChannel {
+    pub name: String,
+    /// One value per pixel, row-major like [`Image::pixels`].
+    pub values: Vec<f32>,
+}
+
+/// [`write_exr`] with `extra` channels (the `--aov` layers) beside R, G, B.
+pub fn write_exr_with_channels(
+    path: impl AsRef<Path>,
+    image: &Image,
+    meta: &ImageMetadata,
+    extra: &[ExtraChannel],
+) -> Result<(), ImageError> {
+    use exr::prelude::{
+        AnyChannel, AnyChannels, Encoding, FlatSamples, Layer, SmallVec, WritableImage,
+    };
+
+    let path = path.as_ref();
+    check_image(path, image)?;
+    let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = SmallVec::new();
+    for (c, name) in sum_channels::RGB.iter().enumerate() {
+        let values = image.pixels.iter().map(|p| p[c]).collect();
+        channels.push(AnyChannel::new(*name, FlatSamples::F32(values)));
+    }
+    for channel in extra {
+        if channel.values.len() != image.pixels.len() {
+            return Err(ImageError::InvalidChannel {
+                path: path.to_path_buf(),
+                channel: channel.name.clone(),
+                problem: format!(
+                    "{} values for {} pixels",
+                    channel.values.len(),
+                    image.pixels.len()
+                ),
+            });
+        }
+        let values = FlatSamples::F32(channel.values.clone());
+        channels.push(AnyChannel::new(channel.name.as_str(), values));
+    }
+    let layer = Layer::new(
+        (image.width as usize, image.height as usize),
+        layer_attributes(meta),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(channels),
+    );
     let exr_image = exr::prelude::Image::from_layer(layer);
     write_atomically(path, |w| {
         exr_image

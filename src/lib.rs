@@ -4,6 +4,7 @@
 //! weights) → [`film::Film`] → `image_io` (EXR + PNG). Traversal is Embree's, behind the only
 //! `unsafe` module, [`embree`].
 
+pub mod aov;
 pub mod camera;
 pub mod checkpoint;
 pub mod compare;

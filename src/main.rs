@@ -142,6 +142,14 @@ struct RenderArgs {
     /// Trace each view vertex's connection shadow rays as Embree packets (the same image).
     #[arg(long)]
     connection_packets: bool,
+    /// Extra EXR layers from a probe pass after the render (merging algorithms):
+    /// `footprint` (footprint.view, footprint.photon: A_X and the nearest photon's A_Y at the
+    /// first vertex that can merge), `reuse` (reuse.Y: that merge's reuse factor / nΦ).
+    #[arg(long, value_delimiter = ',')]
+    aov: Vec<ovcm::aov::Aov>,
+    /// Jittered probes per pixel for `--aov`.
+    #[arg(long, default_value_t = ovcm::aov::DEFAULT_SAMPLES)]
+    aov_samples: u32,
     /// Write render statistics as JSON to this file.
     #[arg(long)]
     stats_json: Option<PathBuf>,
@@ -290,6 +298,12 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     let (width, height) = resolution(&args, &data.camera)?;
     let slice = args.first_iteration.is_some();
     let keep_sums = slice || args.keep_sums;
+    ovcm::aov::check(args.algo, &args.aov)?;
+    if keep_sums && !args.aov.is_empty() {
+        return Err("--aov cannot be combined with slices or --keep-sums: render the layers \
+                    in a run of their own"
+            .into());
+    }
 
     let device = Device::new().map_err(|e| e.to_string())?;
     let settings = RenderSettings {
@@ -416,6 +430,17 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
             nonfinite: result.film.nonfinite_count(),
         };
         image_io::write_exr_with_sums(&output, &image, &metadata, &result.film, &slice_meta)
+    } else if !args.aov.is_empty() {
+        let layers = pool.install(|| {
+            ovcm::aov::render_aovs(
+                &scene,
+                &settings,
+                integrator.as_ref(),
+                &args.aov,
+                args.aov_samples,
+            )
+        })?;
+        image_io::write_exr_with_channels(&output, &image, &metadata, &layers)
     } else {
         image_io::write_exr(&output, &image, &metadata)
     }

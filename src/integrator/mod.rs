@@ -52,10 +52,32 @@ pub trait IterationPass: Sync {
         None
     }
 
+    /// What the MIS heuristic sees at the first vertex of the view sub-path that can merge
+    /// (the `--aov` layers); `None` when the pass does not merge.
+    fn merge_probe(
+        &self,
+        _ray: Ray,
+        _first: Option<SurfaceHit>,
+        _sampler: &mut Sampler,
+    ) -> Option<MergeProbe> {
+        None
+    }
+
     /// False when the pass estimates nothing per camera ray (light tracing alone).
     fn traces_camera_paths(&self) -> bool {
         true
     }
+}
+
+/// [`IterationPass::merge_probe`]'s report on one camera ray.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MergeProbe {
+    /// The view sub-path's footprint A_X (Eq. 7) at its first vertex that can merge; `None`
+    /// when the path escapes or ends before one.
+    pub view_footprint: Option<f32>,
+    /// The nearest photon's light footprint A_Y there, and the effective reuse factor the
+    /// heuristic gives that merge divided by nΦ (1 for plain VCM); `None` without a photon.
+    pub photon: Option<(f32, f32)>,
 }
 
 /// Whether `settings` can render `scene`; the message says why not.

@@ -16,7 +16,7 @@
 //! Russian roulette is not folded into the densities: weights computed from the same
 //! densities for every technique still sum to one, so the estimate stays unbiased.
 
-use super::{Integrator, IterationPass, RayCounts};
+use super::{Integrator, IterationPass, MergeProbe, RayCounts};
 use crate::camera::Camera;
 use crate::embree::Ray;
 use crate::light::Light;
@@ -774,19 +774,7 @@ impl VcmPass<'_> {
             let material = &self.scene.materials[surface.material as usize];
             let bsdf = Bsdf::new(material, surface.shading_normal, surface.geometric_normal);
             if general {
-                view.push(SubPathDensities {
-                    own_w: state.pending_pdf_w,
-                    own_a: state.pending_pdf_w * cos_fix / (surface.distance * surface.distance),
-                    rev_w: 0.0,
-                    rev_a: 0.0,
-                    distance_prev: surface.distance,
-                    cos_prev: state.pending_cos,
-                    delta: bsdf.is_delta(),
-                    photon_density: self
-                        .density
-                        .as_ref()
-                        .map_or(0.0, |d| d.density(surface.point, surface.geometric_normal)),
-                });
+                view.push(self.view_densities(&state, &surface, cos_fix, &bsdf));
             }
             let ctx = ViewVertex { state: &state, surface: &surface, bsdf: &bsdf, wo, view: &view };
 
@@ -817,14 +805,8 @@ impl VcmPass<'_> {
             else {
                 break;
             };
-            let n = view.len();
-            if general && n >= 3 {
-                // The predecessor's density as the light side would sample it from here
-                // (the pinhole x_0 cannot be sampled from the light: it keeps 0).
-                let here = view[n - 1];
-                view[n - 2].rev_w = rev_w;
-                view[n - 2].rev_a =
-                    rev_w * here.cos_prev / (here.distance_prev * here.distance_prev);
+            if general {
+                set_predecessor_rev(&mut view, rev_w);
             }
             ray = next;
             rays.bounce += 1;
@@ -834,6 +816,94 @@ impl VcmPass<'_> {
             VIEW_BUFFERS.with(|b| b.set((view, scratch)));
         }
         color
+    }
+
+    /// The densities of the view vertex `surface` just reached by `state` (its reverse
+    /// densities are set by [`set_predecessor_rev`] once the next direction is sampled).
+    fn view_densities(
+        &self,
+        state: &SubPath,
+        surface: &SurfaceHit,
+        cos_fix: f32,
+        bsdf: &Bsdf,
+    ) -> SubPathDensities {
+        SubPathDensities {
+            own_w: state.pending_pdf_w,
+            own_a: state.pending_pdf_w * cos_fix / (surface.distance * surface.distance),
+            rev_w: 0.0,
+            rev_a: 0.0,
+            distance_prev: surface.distance,
+            cos_prev: state.pending_cos,
+            delta: bsdf.is_delta(),
+            photon_density: self
+                .density
+                .as_ref()
+                .map_or(0.0, |d| d.density(surface.point, surface.geometric_normal)),
+        }
+    }
+
+    /// The `--aov` probe: follows the view sub-path through delta vertices to its first
+    /// vertex that can merge, and reports the footprints and the reuse factor the heuristic
+    /// gives a merge there with the nearest photon (searched up to 64 merge radii away).
+    fn probe(&self, mut ray: Ray, first: Option<SurfaceHit>, sampler: &mut Sampler) -> MergeProbe {
+        let mut probe = MergeProbe::default();
+        let Some(photons) = &self.photons else { return probe };
+        let pixel_pdf_w = self.camera.pdf_w(ray.direction) * self.camera.pixel_count() as f32;
+        if !is_positive(pixel_pdf_w) {
+            return probe;
+        }
+        let mut state = SubPath {
+            throughput: Rgb::ONE,
+            path_length: 1,
+            finite_light: true,
+            specular: true,
+            sums: PartialSums::camera_start(&self.k.mis, pixel_pdf_w),
+            pending_pdf_w: pixel_pdf_w,
+            pending_cos: ray.direction.dot(self.camera.forward),
+        };
+        let mut view = vec![SubPathDensities { own_a: 1.0, ..SubPathDensities::default() }];
+        let mut hit = first;
+        while let Some(surface) = hit {
+            let wo = -ray.direction;
+            let cos_fix = surface.shading_normal.dot(wo).abs();
+            if cos_fix < 1e-7 || state.path_length > self.engine.settings.max_depth {
+                break;
+            }
+            let material = &self.scene.materials[surface.material as usize];
+            let bsdf = Bsdf::new(material, surface.shading_normal, surface.geometric_normal);
+            view.push(self.view_densities(&state, &surface, cos_fix, &bsdf));
+            if !bsdf.is_delta() {
+                let epsilon = match self.engine.settings.weighting {
+                    Weighting::Ovcm { epsilon, .. } => epsilon,
+                    _ => crate::footprint::DEFAULT_EPSILON,
+                };
+                let i = view.len() - 1;
+                let mut scratch = GeneralPath::default();
+                scratch.start_view(&view);
+                probe.view_footprint = Some(scratch.path.footprints(epsilon)[i].0);
+                let Some(photon) = nearest_photon(photons, surface.point, self.k.radius) else {
+                    break;
+                };
+                let eval = bsdf.eval(wo, photon.wo, TransportMode::Radiance);
+                let info = &self.paths[photon.path as usize];
+                let path = &self.light_vertices[info.start as usize..=photon.index as usize];
+                scratch.merge(&view, path, info, eval.pdf_w_fwd, eval.pdf_w_rev);
+                let photon_footprint = scratch.path.footprints(epsilon)[i].1;
+                scratch.reuse_factors(self);
+                let reuse = scratch.reuse[i] / self.k.light_path_count as f64;
+                probe.photon = Some((photon_footprint, reuse as f32));
+                break;
+            }
+            let Some((next, rev_w)) =
+                self.scatter(&bsdf, &surface, wo, &mut state, TransportMode::Radiance, sampler)
+            else {
+                break;
+            };
+            set_predecessor_rev(&mut view, rev_w);
+            ray = next;
+            hit = self.scene.intersect(&ray);
+        }
+        probe
     }
 
     /// An emitter hit by the view sub-path (t = 0) [tech. rep. (42)-(43)].
@@ -1051,6 +1121,38 @@ impl VcmPass<'_> {
         });
         sum * k.vm_normalization
     }
+}
+
+/// Sets the reverse densities of the view vertex before the last one, now that the last
+/// has sampled its next direction with reverse density `rev_w` (the pinhole x_0 cannot be
+/// sampled from the light: it keeps 0).
+fn set_predecessor_rev(view: &mut [SubPathDensities], rev_w: f32) {
+    let n = view.len();
+    if n >= 3 {
+        let here = view[n - 1];
+        view[n - 2].rev_w = rev_w;
+        view[n - 2].rev_a = rev_w * here.cos_prev / (here.distance_prev * here.distance_prev);
+    }
+}
+
+/// The photon nearest to `point` within `radius`, the radius doubled up to six times when
+/// none is found.
+fn nearest_photon(photons: &KdTree<LightVertex>, point: Vec3, radius: f32) -> Option<LightVertex> {
+    let mut r = radius;
+    for _ in 0..7 {
+        let mut best: Option<(f32, LightVertex)> = None;
+        photons.for_each_within(point, r, |v| {
+            let d2 = v.position.distance_squared(point);
+            if best.is_none_or(|(b, _)| d2 < b) {
+                best = Some((d2, *v));
+            }
+        });
+        if let Some((_, v)) = best {
+            return Some(v);
+        }
+        r *= 2.0;
+    }
+    None
 }
 
 thread_local! {
@@ -1301,6 +1403,18 @@ impl GeneralPath {
 
     /// The balance weight of `technique` on the assembled path under the pass's heuristic.
     fn weight(&mut self, pass: &VcmPass, technique: Technique) -> f32 {
+        self.reuse_factors(pass);
+        let setup = MergeSetup {
+            merge_area: (PI * pass.k.radius * pass.k.radius) as f64,
+            light_paths: pass.k.light_path_count as f64,
+        };
+        let set = &pass.engine.techniques;
+        self.path.balance_weight_with(technique, set, &setup, &self.reuse, &mut self.scratch) as f32
+    }
+
+    /// The pass's heuristic's reuse factor n_i at every vertex of the assembled path, into
+    /// `self.reuse`.
+    fn reuse_factors(&mut self, pass: &VcmPass) {
         let n = pass.k.light_path_count;
         let k = self.path.vertices.len();
         match pass.engine.settings.weighting {
@@ -1314,12 +1428,6 @@ impl GeneralPath {
                 self.reuse.resize(k, n as f64);
             }
         }
-        let setup = MergeSetup {
-            merge_area: (PI * pass.k.radius * pass.k.radius) as f64,
-            light_paths: n as f64,
-        };
-        let set = &pass.engine.techniques;
-        self.path.balance_weight_with(technique, set, &setup, &self.reuse, &mut self.scratch) as f32
     }
 }
 
@@ -1344,5 +1452,14 @@ impl IterationPass for VcmPass<'_> {
 
     fn traces_camera_paths(&self) -> bool {
         !self.engine.light_trace_only
+    }
+
+    fn merge_probe(
+        &self,
+        ray: Ray,
+        first: Option<SurfaceHit>,
+        sampler: &mut Sampler,
+    ) -> Option<MergeProbe> {
+        self.engine.use_vm.then(|| self.probe(ray, first, sampler))
     }
 }

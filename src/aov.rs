@@ -1,0 +1,107 @@
+//! Arbitrary output variables (`ovcm render --aov footprint,reuse`): per-pixel images of what
+//! the merging heuristics see, written as extra EXR layers beside the render, so a user can
+//! see where OVCM moves weight away from merges.
+//!
+//! The layers come from their own pass after the render, not from the render's iterations:
+//! they are diagnostics, so they need not enter checkpoints or slices, and a pass of their
+//! own keeps the render's cost and images untouched. The pass traces iteration 0's light
+//! sub-paths (the same photon map as the render's first iteration) and probes `samples`
+//! jittered camera rays per pixel ([`IterationPass::merge_probe`]); each layer is the mean
+//! over the probes that gave a value, 0 where none did.
+
+use crate::embree::Ray;
+use crate::image_io::ExtraChannel;
+use crate::integrator::{Algorithm, Integrator, MergeProbe, RayCounts};
+use crate::render::RenderSettings;
+use crate::sampling::{Sampler, Stream};
+use crate::scene::Scene;
+use glam::Vec2;
+use rayon::prelude::*;
+
+/// A family of layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+pub enum Aov {
+    /// `footprint.view`: the view footprint A_X at the first vertex that can merge;
+    /// `footprint.photon`: the nearest photon's light footprint A_Y there (Eq. 7 areas).
+    Footprint,
+    /// `reuse.Y`: the effective reuse factor of a merge there with the nearest photon,
+    /// divided by nΦ (1: plain VCM; towards 1/nΦ: OVCM moves weight away from merging).
+    Reuse,
+}
+
+/// Probes per pixel.
+pub const DEFAULT_SAMPLES: u32 = 4;
+
+/// Whether `algorithm` can give the layers of `aovs`: only merging algorithms have photons
+/// to probe.
+pub fn check(algorithm: Algorithm, aovs: &[Aov]) -> Result<(), String> {
+    let merges = matches!(
+        algorithm,
+        Algorithm::Ppm | Algorithm::Bpm | Algorithm::Vcm | Algorithm::Ovcm | Algorithm::VcmStar
+    );
+    if aovs.is_empty() || merges {
+        Ok(())
+    } else {
+        Err(format!(
+            "--aov needs an algorithm that merges (ppm, bpm, vcm, ovcm, vcm-star), not {algorithm}"
+        ))
+    }
+}
+
+/// The layers of `aovs` for a render of `scene` with `settings` by `integrator`; empty if
+/// `aovs` is. Errors when the algorithm does not merge (there is nothing to probe).
+pub fn render_aovs(
+    scene: &Scene,
+    settings: &RenderSettings,
+    integrator: &dyn Integrator,
+    aovs: &[Aov],
+    samples: u32,
+) -> Result<Vec<ExtraChannel>, String> {
+    if aovs.is_empty() {
+        return Ok(Vec::new());
+    }
+    check(settings.algorithm, aovs)?;
+    let camera = scene.camera(settings.width, settings.height);
+    let mut rays = RayCounts::default();
+    let pass = integrator.begin_iteration(scene, &camera, settings.seed, 0, &mut rays);
+    let width = settings.width as usize;
+    let probe_pixel = |pixel: usize| -> [(f64, u32); 3] {
+        let (x, y) = ((pixel % width) as f32, (pixel / width) as f32);
+        let mut sums = [(0.0f64, 0u32); 3];
+        for s in 0..samples.max(1) {
+            // A stream of its own, so the probes do not replay the render's camera samples.
+            let index = pixel as u64 * u64::from(samples.max(1)) + u64::from(s);
+            let mut sampler = Sampler::new(settings.seed, u64::MAX, Stream::Camera, index);
+            let ray: Ray = camera.generate_ray(Vec2::new(x, y) + sampler.next_2d());
+            let first = scene.intersect(&ray);
+            let MergeProbe { view_footprint, photon } =
+                pass.merge_probe(ray, first, &mut sampler).unwrap_or_default();
+            let values = [view_footprint, photon.map(|p| p.0), photon.map(|p| p.1)];
+            for (sum, value) in sums.iter_mut().zip(values) {
+                if let Some(v) = value.filter(|v| v.is_finite()) {
+                    sum.0 += f64::from(v);
+                    sum.1 += 1;
+                }
+            }
+        }
+        sums
+    };
+    let pixels: Vec<[(f64, u32); 3]> =
+        (0..camera.pixel_count()).into_par_iter().map(probe_pixel).collect();
+    let layer = |k: usize, name: &str| ExtraChannel {
+        name: name.to_string(),
+        values: pixels
+            .iter()
+            .map(|p| if p[k].1 == 0 { 0.0 } else { (p[k].0 / f64::from(p[k].1)) as f32 })
+            .collect(),
+    };
+    let mut out = Vec::new();
+    if aovs.contains(&Aov::Footprint) {
+        out.push(layer(0, "footprint.view"));
+        out.push(layer(1, "footprint.photon"));
+    }
+    if aovs.contains(&Aov::Reuse) {
+        out.push(layer(2, "reuse.Y"));
+    }
+    Ok(out)
+}

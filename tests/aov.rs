@@ -1,0 +1,145 @@
+//! `--aov footprint,reuse`: the layers hold the footprints and reuse factors the heuristics
+//! use (checked against Eq. 7 on a plane and against Eq. 10 probe by probe), and the CLI
+//! writes them as EXR channels.
+
+mod common;
+
+use common::{add_material, camera, empty_scene, point_light, quad};
+use glam::Vec3;
+use ovcm::aov::{self, Aov};
+use ovcm::embree::Device;
+use ovcm::footprint::{reuse_factor, DEFAULT_EPSILON, DEFAULT_EXPONENT};
+use ovcm::image_io::ExtraChannel;
+use ovcm::integrator::{self, Algorithm};
+use ovcm::material::Material;
+use ovcm::render::{Budget, RenderSettings};
+use ovcm::scene::Scene;
+use ovcm::spectrum::Rgb;
+use std::process::Command;
+
+const SIZE: u32 = 16;
+/// Camera to plane.
+const DISTANCE: f32 = 2.0;
+
+/// A camera looking straight at a large diffuse plane `DISTANCE` away, lit by a point light.
+fn plane_scene(device: &Device) -> Scene {
+    let mut data = empty_scene(camera(Vec3::ZERO, Vec3::Z, Vec3::Y, SIZE));
+    let grey = add_material(&mut data, "grey", Material::Diffuse { albedo: Vec3::splat(0.5) });
+    let h = 20.0;
+    let corners = [
+        Vec3::new(-h, -h, DISTANCE),
+        Vec3::new(h, -h, DISTANCE),
+        Vec3::new(h, h, DISTANCE),
+        Vec3::new(-h, h, DISTANCE),
+    ];
+    data.meshes.push(quad("plane", corners, -Vec3::Z, grey, Rgb::ZERO));
+    point_light(&mut data, Vec3::new(0.0, 0.0, 0.5), 10.0);
+    Scene::new(device, data).unwrap()
+}
+
+fn layers(scene: &Scene, algorithm: Algorithm, aovs: &[Aov]) -> Vec<ExtraChannel> {
+    let settings = RenderSettings::new(algorithm, SIZE, SIZE, Budget::Samples(1));
+    let integrator = integrator::build(&settings, scene);
+    aov::render_aovs(scene, &settings, integrator.as_ref(), aovs, 1).unwrap()
+}
+
+fn channel<'a>(layers: &'a [ExtraChannel], name: &str) -> &'a [f32] {
+    &layers.iter().find(|c| c.name == name).unwrap_or_else(|| panic!("no {name}")).values
+}
+
+#[test]
+fn view_footprint_on_a_plane_is_eq7() {
+    let device = Device::new().unwrap();
+    let scene = plane_scene(&device);
+    let layers = layers(&scene, Algorithm::Ovcm, &[Aov::Footprint]);
+    let view = channel(&layers, "footprint.view");
+    // At the centre pixel: one segment of length D sampled with the per-pixel density p, so
+    // √Ω = 1/√(p + ϵ), √A = √Ω D, A = D² / (p + ϵ) (p0 = 1). Across one pixel near the axis
+    // the density and the distance change by far less than the tolerance.
+    let cam = scene.camera(SIZE, SIZE);
+    let p = cam.pdf_w(cam.forward) * cam.pixel_count() as f32;
+    let expected = DISTANCE * DISTANCE / (p + DEFAULT_EPSILON);
+    let centre = (SIZE / 2 * SIZE + SIZE / 2) as usize;
+    let got = view[centre];
+    assert!((got / expected - 1.0).abs() < 0.02, "A_X {got}, Eq. 7 gives {expected}");
+    // Off axis the plane is D / cos θ away and the pinhole's density is 1 / cos³ θ higher:
+    // A_X ∝ cos θ, smaller in the corner.
+    let dir = cam.generate_ray(glam::Vec2::new(0.5, 0.5)).direction;
+    let d = DISTANCE / dir.dot(cam.forward);
+    let p = cam.pdf_w(dir) * cam.pixel_count() as f32;
+    let expected = d * d / (p + DEFAULT_EPSILON);
+    assert!((view[0] / expected - 1.0).abs() < 0.03, "corner A_X {}, Eq. 7 {expected}", view[0]);
+    assert!(view[0] < got);
+}
+
+#[test]
+fn reuse_layer_is_eq10_of_the_footprint_layers() {
+    let device = Device::new().unwrap();
+    let scene = plane_scene(&device);
+    let layers = layers(&scene, Algorithm::Ovcm, &[Aov::Footprint, Aov::Reuse]);
+    let (view, photon, reuse) = (
+        channel(&layers, "footprint.view"),
+        channel(&layers, "footprint.photon"),
+        channel(&layers, "reuse.Y"),
+    );
+    let n_phi = (SIZE * SIZE) as f32;
+    let mut checked = 0;
+    for i in 0..view.len() {
+        if photon[i] == 0.0 {
+            continue; // no photon near enough
+        }
+        let expected = reuse_factor(view[i], photon[i], n_phi, DEFAULT_EXPONENT) / n_phi;
+        assert!(
+            (reuse[i] - expected).abs() <= 1e-4 * expected,
+            "pixel {i}: reuse {} vs Eq. 10 {expected}",
+            reuse[i]
+        );
+        assert!((1.0 / n_phi..=1.0).contains(&reuse[i]));
+        checked += 1;
+    }
+    assert!(checked > view.len() / 2, "only {checked} pixels had a photon");
+}
+
+#[test]
+fn plain_vcm_reuses_every_photon_fully() {
+    let device = Device::new().unwrap();
+    let scene = plane_scene(&device);
+    let layers = layers(&scene, Algorithm::Vcm, &[Aov::Reuse]);
+    let reuse = channel(&layers, "reuse.Y");
+    assert!(reuse.iter().filter(|&&r| r != 0.0).count() > reuse.len() / 2);
+    assert!(reuse.iter().all(|&r| r == 0.0 || (r - 1.0).abs() < 1e-6), "{reuse:?}");
+    assert!(layers.iter().all(|c| !c.name.starts_with("footprint")), "only the asked layers");
+}
+
+#[test]
+fn non_merging_algorithms_are_refused() {
+    assert!(aov::check(Algorithm::Bpt, &[Aov::Reuse]).unwrap_err().contains("merges"));
+    assert!(aov::check(Algorithm::Pt, &[]).is_ok());
+}
+
+#[test]
+fn cli_writes_the_layers_into_the_exr() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("a.exr");
+    let status = Command::new(env!("CARGO_BIN_EXE_ovcm"))
+        .args(["render", "cornell-box", "--algo", "ovcm", "--spp", "1", "--width", "16"])
+        .args(["--height", "16", "--quiet", "--aov", "footprint,reuse", "-o"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let image = exr::prelude::read_all_flat_layers_from_file(&out).unwrap();
+    let names: Vec<String> =
+        image.layer_data[0].channel_data.list.iter().map(|c| c.name.to_string()).collect();
+    for name in ["R", "G", "B", "footprint.view", "footprint.photon", "reuse.Y"] {
+        assert!(names.iter().any(|n| n == name), "{name} missing from {names:?}");
+    }
+    let bad = Command::new(env!("CARGO_BIN_EXE_ovcm"))
+        .args(["render", "cornell-box", "--algo", "bpt", "--spp", "1", "--aov", "reuse", "-o"])
+        .arg(dir.path().join("b.exr"))
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--aov needs an algorithm that merges"));
+    assert!(!dir.path().join("b.exr").exists());
+}
