@@ -202,7 +202,9 @@ fn distant_lights_agree_with_path_tracing() {
         let reference = render(build(light.clone()), Algorithm::Pt, 256, 10, 5, 2);
         let (m_ref, se_ref) = image_mean_and_se(&reference.film, 1);
         assert!(m_ref > 0.05, "{light:?}: the box should be lit ({m_ref})");
-        for algorithm in [Algorithm::Lt, Algorithm::Bpt, Algorithm::Vcm] {
+        let algorithms =
+            [Algorithm::Lt, Algorithm::Bpt, Algorithm::Vcm, Algorithm::Ovcm, Algorithm::VcmStar];
+        for algorithm in algorithms {
             let r =
                 render_tuned(build(light.clone()), algorithm, 128, 10, 6, 2, |s| s.radius = 0.01);
             let (m, se) = image_mean_and_se(&r.film, 1);

@@ -84,17 +84,29 @@ fn ovcm_and_vcm_star_pass_the_white_furnace() {
 }
 
 #[test]
-fn ovcm_refuses_distant_lights() {
-    let mut data = glass_box(true);
-    data.lights.push(ovcm::scene::LightData::Environment { radiance: Rgb::splat(0.1) });
-    let device = ovcm::embree::Device::new().unwrap();
-    let scene = ovcm::scene::Scene::new(&device, data).unwrap();
-    let settings = ovcm::render::RenderSettings::new(
-        Algorithm::Ovcm,
-        16,
-        16,
-        ovcm::render::Budget::Samples(1),
-    );
-    let err = ovcm::integrator::check(&settings, &scene).unwrap_err();
-    assert!(err.contains("environment"), "{err}");
+fn general_evaluator_reproduces_the_fast_weights_under_distant_lights() {
+    // The glass box with its point light plus an environment and a sun: distant lights'
+    // directions and emission disks in the full path, next to a finite light.
+    use ovcm::scene::LightData;
+    let with_distant = || {
+        let mut data = glass_box(true);
+        data.meshes.remove(3); // the +y wall (see `inward_box`): light comes in from above
+        data.lights.push(LightData::Environment { radiance: Rgb::splat(0.3) });
+        data.lights.push(LightData::Directional {
+            direction: Vec3::new(0.3, -1.0, -0.2),
+            irradiance: Rgb::splat(1.5),
+        });
+        data
+    };
+    for algorithm in [Algorithm::Vcm, Algorithm::Bpt] {
+        let fast = render_tuned(with_distant(), algorithm, 4, 8, 37, 2, |s| s.radius = 0.02);
+        let general = render_tuned(with_distant(), algorithm, 4, 8, 37, 2, |s| {
+            s.radius = 0.02;
+            s.general_mis = true;
+        });
+        let (a, b) = (general.film.mean(), fast.film.mean());
+        assert!(b.iter().any(|c| c.max_element() > 0.01), "the image should not be black");
+        let diff = max_relative_difference(&a, &b);
+        assert!(diff < 1e-3, "{algorithm}: general and fast weights differ by {diff}");
+    }
 }

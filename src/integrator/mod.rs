@@ -81,23 +81,12 @@ pub struct MergeProbe {
 }
 
 /// Whether `settings` can render `scene`; the message says why not.
-pub fn check(settings: &RenderSettings, scene: &Scene) -> Result<(), String> {
+pub fn check(settings: &RenderSettings, _scene: &Scene) -> Result<(), String> {
     if settings.technique.is_some() && matches!(settings.algorithm, Algorithm::Pt | Algorithm::Ppm)
     {
         return Err(format!(
             "--technique needs a bidirectional algorithm, not {}",
             settings.algorithm
-        ));
-    }
-    let general = matches!(settings.algorithm, Algorithm::Ovcm | Algorithm::VcmStar)
-        || (settings.general_mis && matches!(settings.algorithm, Algorithm::Vcm | Algorithm::Bpt));
-    if general && scene.lights.lights.iter().any(|l| l.is_infinite()) {
-        return Err(format!(
-            "scene {}: the general MIS evaluator ({}{}) supports area and point lights only, \
-             not suns or environment lights",
-            scene.name,
-            settings.algorithm,
-            if settings.general_mis { ", --general-mis" } else { "" }
         ));
     }
     Ok(())

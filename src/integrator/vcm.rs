@@ -184,8 +184,11 @@ struct LightPathInfo {
     light_area: f32,
     /// Probability of having selected the light.
     selection: f32,
-    /// View sub-paths can hit this light (area lights).
+    /// View sub-paths can hit this light (area lights, the environment).
     hittable: bool,
+    /// A distant light: its source vertex is a direction, whose density from the other side
+    /// is per solid angle (no distance conversion).
+    at_infinity: bool,
 }
 
 /// A light sub-path vertex: what connections and merges need, nothing more. Every vertex of
@@ -446,8 +449,12 @@ impl VcmPass<'_> {
             };
         let surface = matches!(light, Light::Triangle(_) | Light::Sphere(_));
         info.selection = pick;
-        info.hittable = surface;
-        info.light_area = if surface { 1.0 / emission.pdf_pos_a } else { 0.0 };
+        info.hittable = surface || matches!(light, Light::Environment(_));
+        info.at_infinity = emission.at_infinity;
+        // The light footprint starts with the emitting area: the surface, or a distant
+        // light's emission disk.
+        let emits_from_area = surface || emission.at_infinity;
+        info.light_area = if emits_from_area { 1.0 / emission.pdf_pos_a } else { 0.0 };
         let cos_light = if emission.at_infinity { 1.0 } else { emission.cos_at_light };
         let mut state = SubPath {
             throughput: emission.emitted * (emission.cos_at_light / emission_pdf_w),
@@ -461,7 +468,13 @@ impl VcmPass<'_> {
                 cos_light,
                 light.is_delta(),
             ),
-            pending_pdf_w: emission.pdf_dir_w,
+            // A sun's parallel beam is a delta in direction: an infinite density, which adds
+            // no solid angle to the light footprint (Eq. 5).
+            pending_pdf_w: if emission.delta_direction {
+                f32::INFINITY
+            } else {
+                emission.pdf_dir_w
+            },
             pending_cos: cos_light,
         };
         let normal = match light {
@@ -565,11 +578,12 @@ impl VcmPass<'_> {
                 break;
             };
             // The predecessor's density as the camera side would sample it from here.
+            // A distant light's source is a direction: its density stays per solid angle.
             let n = out.vertices.len();
             let here = out.vertices[n - 1].densities;
             let previous = &mut out.vertices[n - 2].densities;
             previous.rev_w = rev_w;
-            previous.rev_a = rev_w * here.cos_prev / (here.distance_prev * here.distance_prev);
+            previous.rev_a = toward_source_area(rev_w, &here, n - 2 == start, &info);
             ray = next;
         }
         info
@@ -761,7 +775,8 @@ impl VcmPass<'_> {
         loop {
             let Some(surface) = hit else {
                 if self.keeps(state.path_length + 1, 0) {
-                    color += state.throughput * self.environment_radiance(&state);
+                    let env = self.environment_radiance(&state, &ray, &view, &mut scratch);
+                    color += state.throughput * env;
                 }
                 break;
             };
@@ -935,19 +950,38 @@ impl VcmPass<'_> {
 
     /// The environment seen by an escaping view ray [tech. rep. (42)-(43)], called before the
     /// (absent) hit updates the partial sums: distant lights use solid-angle densities.
-    fn environment_radiance(&self, state: &SubPath) -> Rgb {
-        let Some((index, env)) = self.scene.lights.environment_light() else { return Rgb::ZERO };
+    fn environment_radiance(
+        &self,
+        state: &SubPath,
+        escaped: &Ray,
+        view: &[SubPathDensities],
+        scratch: &mut GeneralPath,
+    ) -> Rgb {
+        let lights = &self.scene.lights;
+        let Some((index, env)) = lights.environment_light() else { return Rgb::ZERO };
         if state.path_length == 1 {
             return env.radiance;
         }
         if self.engine.use_vm && !self.engine.use_vc {
             return if state.specular { env.radiance } else { Rgb::ZERO };
         }
-        let pick = self.scene.lights.selection_pmf(index);
+        let pick = lights.selection_pmf(index);
         let (pdf_pos, pdf_dir) = env.pdf_emission();
-        let direct_pdf_w = pick * env.pdf_incident_w();
-        let emission_pdf_w = pick * pdf_pos * pdf_dir;
-        env.radiance * vcm_sums::emitter_hit_weight(&state.sums, direct_pdf_w, emission_pdf_w)
+        let weight = if self.general() {
+            let light = &lights.lights[index];
+            let Some(disk) = light.emission_disk_distance(escaped.origin, escaped.direction) else {
+                return Rgb::ZERO;
+            };
+            let at =
+                DistantEnd { pick, pdf_pos, pdf_dir, disk_distance: disk, delta_direction: false };
+            scratch.distant_hit(view, &at, state.pending_pdf_w, state.pending_cos);
+            scratch.weight(self, Technique::Connection { s: view.len() + 1 })
+        } else {
+            let direct_pdf_w = pick * env.pdf_incident_w();
+            let emission_pdf_w = pick * pdf_pos * pdf_dir;
+            vcm_sums::emitter_hit_weight(&state.sums, direct_pdf_w, emission_pdf_w)
+        };
+        env.radiance * weight
     }
 
     /// Next-event estimation (t = 1) [tech. rep. (44)-(45)].
@@ -981,7 +1015,33 @@ impl VcmPass<'_> {
             return Rgb::ZERO;
         }
         let weight = if self.general() {
-            scratch.next_event(at.view, &ls, light, pick, cos_to_light, bsdf_fwd_w, eval.pdf_w_rev);
+            match light.emission_disk_distance(surface.point, ls.wi) {
+                Some(disk_distance) => {
+                    let end = DistantEnd {
+                        pick,
+                        pdf_pos: ls.emission_pdf_a,
+                        pdf_dir: ls.emission_pdf_w,
+                        disk_distance,
+                        delta_direction: ls.delta,
+                    };
+                    scratch.distant_next_event(
+                        at.view,
+                        &end,
+                        cos_to_light,
+                        bsdf_fwd_w,
+                        eval.pdf_w_rev,
+                    );
+                }
+                None => scratch.next_event(
+                    at.view,
+                    &ls,
+                    light,
+                    pick,
+                    cos_to_light,
+                    bsdf_fwd_w,
+                    eval.pdf_w_rev,
+                ),
+            }
             scratch.weight(self, Technique::Connection { s: at.view.len() })
         } else {
             // A point light's position is a delta: its "solid-angle density" for the ratio of
@@ -1120,6 +1180,36 @@ impl VcmPass<'_> {
             sum += eval.f * v.throughput * weight;
         });
         sum * k.vm_normalization
+    }
+}
+
+/// A distant light as the end x_k of a full path assembled from the view side.
+struct DistantEnd {
+    /// Probability of selecting the light.
+    pick: f32,
+    /// Density of the emission disk, per area.
+    pdf_pos: f32,
+    /// Density of choosing the direction, per solid angle (1 for a sun's delta).
+    pdf_dir: f32,
+    /// Length of the segment from the disk to x_{k−1}.
+    disk_distance: f32,
+    /// A sun: one direction, which view sub-paths cannot hit.
+    delta_direction: bool,
+}
+
+/// The camera-side area density of the vertex before `joined` on its light sub-path (towards
+/// the source), from the solid-angle density `pdf_w` at `joined`; per solid angle when that
+/// vertex is a distant light's direction (`is_source` and the path starts at infinity).
+fn toward_source_area(
+    pdf_w: f32,
+    joined: &SubPathDensities,
+    is_source: bool,
+    info: &LightPathInfo,
+) -> f32 {
+    if is_source && info.at_infinity {
+        pdf_w
+    } else {
+        pdf_w * joined.cos_prev / (joined.distance_prev * joined.distance_prev)
     }
 }
 
@@ -1323,6 +1413,56 @@ impl GeneralPath {
         self.set_light(area, pick, surface);
     }
 
+    /// x_k is a distant light's direction, reached from the last view vertex x_{k−1}
+    /// (the view sub-path `view`) with solid-angle density `camera_pdf_w` along a direction
+    /// at cosine `cos` to x_{k−1}'s normal. Densities of a direction are per solid angle,
+    /// and the light reaches x_{k−1} with its disk's density projected there (no 1/d²).
+    fn distant_end(
+        &mut self,
+        view: &[SubPathDensities],
+        end: &DistantEnd,
+        camera_pdf_w: f32,
+        cos: f32,
+    ) {
+        self.start_view(view);
+        let k = view.len();
+        self.path.vertices.push(FullVertex {
+            pdf_camera_a: camera_pdf_w as f64,
+            pdf_light_a: (end.pick * end.pdf_dir) as f64,
+            pdf_camera_w: camera_pdf_w,
+            pdf_light_w: 0.0,
+            distance_prev: end.disk_distance,
+            delta: false,
+            photon_density: 0.0,
+        });
+        let v = &mut self.path.vertices[k - 1];
+        v.pdf_light_a = (end.pdf_pos * cos) as f64;
+        // A sun's direction is a delta: an infinite density, no solid angle in the footprint.
+        v.pdf_light_w = if end.delta_direction { f32::INFINITY } else { end.pdf_dir };
+        self.set_light(1.0 / end.pdf_pos, end.pick, !end.delta_direction);
+    }
+
+    /// t = 0 on a distant light: the view sub-path `view` escaped to the environment.
+    fn distant_hit(&mut self, view: &[SubPathDensities], end: &DistantEnd, pdf_w: f32, cos: f32) {
+        // x_{k−2}'s light-side density was set when x_{k−1} sampled the escaping direction.
+        self.distant_end(view, end, pdf_w, cos);
+    }
+
+    /// t = 1 on a distant light: next-event estimation from the last view vertex.
+    fn distant_next_event(
+        &mut self,
+        view: &[SubPathDensities],
+        end: &DistantEnd,
+        cos_to_light: f32,
+        bsdf_fwd_w: f32,
+        bsdf_rev_w: f32,
+    ) {
+        self.distant_end(view, end, bsdf_fwd_w, cos_to_light);
+        let k = view.len();
+        let here = view[k - 1];
+        self.set_light_side(k - 2, bsdf_rev_w, here.cos_prev, here.distance_prev);
+    }
+
     /// 2 ≤ s ≤ k: the last view vertex joined to the last vertex of `light`.
     fn connection(
         &mut self,
@@ -1338,8 +1478,7 @@ impl GeneralPath {
         self.path.vertices[s].distance_prev = link.distance;
         self.set_camera_side(s, link.camera_fwd_w, link.camera_fwd_a);
         if light.len() >= 2 {
-            let pdf_a =
-                link.light_rev_w * joined.cos_prev / (joined.distance_prev * joined.distance_prev);
+            let pdf_a = toward_source_area(link.light_rev_w, &joined, light.len() == 2, info);
             self.set_camera_side(s + 1, link.light_rev_w, pdf_a);
         }
         let v = &mut self.path.vertices[s - 1];
@@ -1366,8 +1505,7 @@ impl GeneralPath {
         self.set_camera_side(1, pixel_pdf_w, camera_pdf_a);
         if light.len() >= 2 {
             let joined = light[light.len() - 1].densities;
-            let pdf_a =
-                light_rev_w * joined.cos_prev / (joined.distance_prev * joined.distance_prev);
+            let pdf_a = toward_source_area(light_rev_w, &joined, light.len() == 2, info);
             self.set_camera_side(2, light_rev_w, pdf_a);
         }
     }
@@ -1393,8 +1531,7 @@ impl GeneralPath {
         self.append_light(&light[..light.len() - 1], info);
         if i + 1 < self.path.vertices.len() {
             self.path.vertices[i + 1].distance_prev = photon.distance_prev;
-            let pdf_a =
-                camera_fwd_w * photon.cos_prev / (photon.distance_prev * photon.distance_prev);
+            let pdf_a = toward_source_area(camera_fwd_w, &photon, light.len() == 2, info);
             self.set_camera_side(i + 1, camera_fwd_w, pdf_a);
         }
         let here = view[i];

@@ -141,6 +141,19 @@ impl Light {
     pub fn is_infinite(&self) -> bool {
         matches!(self, Light::Directional(_) | Light::Environment(_))
     }
+
+    /// For a distant light, the length of the segment its light sub-paths travel from their
+    /// emission disk to `point` along `-towards_light` (the disk faces the scene from one
+    /// bounding-sphere radius beyond its centre): the footprints' first segment, also for
+    /// techniques that reach the light from the view side. `None` for finite lights.
+    pub fn emission_disk_distance(&self, point: Vec3, towards_light: Vec3) -> Option<f32> {
+        let bounds = match self {
+            Light::Directional(l) => &l.bounds,
+            Light::Environment(l) => &l.bounds,
+            _ => return None,
+        };
+        Some((bounds.radius - (point - bounds.center).dot(towards_light)).max(0.0))
+    }
 }
 
 /// All lights of a scene with power-proportional selection.
