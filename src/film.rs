@@ -261,42 +261,52 @@ impl Film {
         self.per_pixel(|i, n| self.splat_sum[i] / n)
     }
 
-    /// Per pixel and channel, the unbiased sample variance of the combined estimates divided by
-    /// their number: an estimate of the variance of [`Film::mean`]. Zero for pixels with fewer
-    /// than two estimates. Clamped at zero against rounding in `sum_sq − sum²/n`.
-    /// s̄: the image mean of the per-pixel standard deviation of one iteration's estimate
-    /// (√ of the unbiased sample variance, averaged over the three channels) — the σ image
-    /// of the chapter's Figure 31-6, reduced to one number. Zero before two iterations.
-    pub fn mean_pixel_std(&self) -> f64 {
-        let var_of_mean = self.variance_of_mean();
-        let counts = self.sample_counts();
-        if var_of_mean.is_empty() {
-            return 0.0;
-        }
-        let total: f64 = var_of_mean
-            .iter()
-            .zip(counts)
-            .map(|(v, &n)| {
-                let per_sample = *v * n as f32;
-                (per_sample.x.sqrt() + per_sample.y.sqrt() + per_sample.z.sqrt()) as f64 / 3.0
-            })
-            .sum();
-        total / var_of_mean.len() as f64
-    }
-
-    pub fn variance_of_mean(&self) -> Vec<Rgb> {
+    /// Per pixel and channel, the unbiased sample variance s² of the combined (camera + splat)
+    /// estimates of one iteration, `(sum_sq − sum²/n) / (n − 1)` in `f64`: the spread of a
+    /// single iteration's estimate, not of the mean. Zero for pixels with fewer than two
+    /// estimates; clamped at zero against rounding. The one place the variance is computed:
+    /// [`Film::pixel_std`], [`Film::mean_pixel_std`] and [`Film::variance_of_mean`] derive
+    /// from it.
+    pub fn sample_variance(&self) -> Vec<DVec3> {
         self.count
             .iter()
             .enumerate()
             .map(|(i, &n)| {
                 if n < 2 {
-                    return Rgb::ZERO;
+                    return DVec3::ZERO;
                 }
                 let n = n as f64;
                 let total = self.sum[i] + self.splat_sum[i];
-                let sample_variance = (self.sum_sq[i] - total * total / n) / (n - 1.0);
-                (sample_variance.max(DVec3::ZERO) / n).as_vec3()
+                ((self.sum_sq[i] - total * total / n) / (n - 1.0)).max(DVec3::ZERO)
             })
+            .collect()
+    }
+
+    /// The σ image of the chapter's Figure 31-6: per pixel and channel, the sample standard
+    /// deviation √s² of one iteration's estimate ([`Film::sample_variance`]).
+    pub fn pixel_std(&self) -> Vec<Rgb> {
+        self.sample_variance().iter().map(|v| v.map(f64::sqrt).as_vec3()).collect()
+    }
+
+    /// s̄: the image mean of [`Film::pixel_std`] over pixels and channels — the σ image reduced
+    /// to one number. Zero before two iterations.
+    pub fn mean_pixel_std(&self) -> f64 {
+        let variance = self.sample_variance();
+        if variance.is_empty() {
+            return 0.0;
+        }
+        let total: f64 = variance.iter().map(|v| v.map(f64::sqrt).element_sum() / 3.0).sum();
+        total / variance.len() as f64
+    }
+
+    /// Per pixel and channel, [`Film::sample_variance`] divided by the number of estimates: an
+    /// estimate of the variance of [`Film::mean`] (the iterations being independent). Zero for
+    /// pixels with fewer than two estimates.
+    pub fn variance_of_mean(&self) -> Vec<Rgb> {
+        self.sample_variance()
+            .iter()
+            .zip(&self.count)
+            .map(|(v, &n)| if n < 2 { Rgb::ZERO } else { (*v / n as f64).as_vec3() })
             .collect()
     }
 

@@ -730,16 +730,53 @@ pub fn write_png(
     let gain = exposure_stops.exp2();
     let data: Vec<u8> =
         image.pixels.iter().flat_map(|p| p.to_array().map(|c| to_srgb8(c, gain))).collect();
+    write_png_srgb8(path, image.width, image.height, &data)
+}
+
+/// Writes 8-bit sRGB pixels (`R G B` per pixel, row-major, row 0 at the top) as a PNG, e.g. a
+/// false-colour image from [`crate::colormap`].
+///
+/// # Panics
+///
+/// If `data` does not hold `3 × width × height` bytes (a caller bug).
+pub fn write_png_srgb8(
+    path: impl AsRef<Path>,
+    width: u32,
+    height: u32,
+    data: &[u8],
+) -> Result<(), ImageError> {
+    let path = path.as_ref();
+    assert_eq!(data.len() as u64, 3 * u64::from(width) * u64::from(height), "write_png_srgb8");
+    if data.is_empty() {
+        return Err(ImageError::Empty { path: path.to_path_buf(), width, height });
+    }
     let png_err = |e| ImageError::Png { path: path.to_path_buf(), source: e };
     write_atomically(path, |w| {
-        let mut encoder = png::Encoder::new(w, image.width, image.height);
+        let mut encoder = png::Encoder::new(w, width, height);
         encoder.set_color(png::ColorType::Rgb);
         encoder.set_depth(png::BitDepth::Eight);
         encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
         let mut writer = encoder.write_header().map_err(png_err)?;
-        writer.write_image_data(&data).map_err(png_err)?;
+        writer.write_image_data(data).map_err(png_err)?;
         writer.finish().map_err(png_err)
     })
+}
+
+/// The centre quarter of `image` (half its width and height, centred) enlarged 2× by
+/// repeating pixels: a detail view of the same size as the image (one pixel smaller on an
+/// odd side). An image with a side under 2 pixels is returned as it is.
+pub fn centre_crop_2x(image: &Image) -> Image {
+    let (w, h) = (image.width, image.height);
+    if w < 2 || h < 2 || !image.is_consistent() {
+        return image.clone();
+    }
+    let (cw, ch) = (w / 2, h / 2);
+    let (x0, y0) = ((w - cw) / 2, (h - ch) / 2);
+    let pixels = (0..2 * ch)
+        .flat_map(|y| (0..2 * cw).map(move |x| (x0 + x / 2, y0 + y / 2)))
+        .map(|(x, y)| image.pixels[y as usize * w as usize + x as usize])
+        .collect();
+    Image { width: 2 * cw, height: 2 * ch, pixels }
 }
 
 #[cfg(test)]

@@ -6,8 +6,10 @@
 
 pub mod camera;
 pub mod checkpoint;
+pub mod colormap;
 pub mod compare;
 pub mod embree;
+pub mod experiment;
 pub mod film;
 pub mod footprint;
 pub mod frame;
@@ -21,6 +23,7 @@ pub mod merge;
 pub mod mis;
 pub mod photon;
 pub mod render;
+pub mod report;
 pub mod sampling;
 pub mod scene;
 pub mod spectrum;

@@ -1,7 +1,7 @@
 //! The `ovcm` command line: parses arguments, calls the library, reports errors.
 
 use clap::{Args, Parser, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ovcm::checkpoint::{self, CheckpointMeta};
 use ovcm::embree::Device;
 use ovcm::identity::RenderIdentity;
@@ -10,7 +10,7 @@ use ovcm::integrator::Algorithm;
 use ovcm::memory;
 use ovcm::merge::{self, IterationRanges};
 use ovcm::render::{self, Budget, Control, RenderSettings, RenderStart};
-use ovcm::scene::{bundled, loader, CameraData, Scene};
+use ovcm::scene::{bundled, loader, Scene};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -61,8 +61,54 @@ enum Command {
         #[arg(long, default_value_t = 0.0)]
         exposure: f32,
     },
+    /// Run algorithms × scenes at one budget: renders, σ images, s̄, relMSE and efficiency,
+    /// reported in DIR/report.md and DIR/report.html.
+    Experiment(ExperimentArgs),
     /// List the bundled scenes.
     Scenes,
+}
+
+#[derive(Args)]
+struct ExperimentArgs {
+    /// Scene folders, .toml files or bundled names [default: the bundled scenes with a
+    /// reference].
+    scenes: Vec<String>,
+    /// Algorithms, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = ovcm::experiment::DEFAULT_ALGORITHMS)]
+    algos: Vec<Algorithm>,
+    /// Iterations per run [default: 16].
+    #[arg(long, conflicts_with = "time")]
+    iterations: Option<u32>,
+    /// Seconds per run instead of a fixed number of iterations.
+    #[arg(long)]
+    time: Option<f64>,
+    /// Image width [default: the reference's, else the scene's test resolution; keeps the
+    /// aspect ratio if only one is given].
+    #[arg(long)]
+    width: Option<u32>,
+    #[arg(long)]
+    height: Option<u32>,
+    /// Longest path in segments (default: the scene's).
+    #[arg(long)]
+    max_depth: Option<u32>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Output folder (created if missing).
+    #[arg(long, default_value = "experiment")]
+    out: PathBuf,
+    /// Also write the numbers as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Look for references as DIR/SCENE/reference.exr or DIR/SCENE.exr [default: the scene
+    /// folder's reference.exr].
+    #[arg(long, value_name = "DIR")]
+    reference_dir: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 #[derive(Args)]
@@ -171,6 +217,7 @@ fn main() -> ExitCode {
         },
         Command::Compare { a, b, json } => run_compare(&a, &b, json),
         Command::Merge { parts, output, exposure } => run_merge(&parts, &output, exposure),
+        Command::Experiment(args) => run_experiment(args),
         Command::Scenes => {
             for (name, description) in bundled::list_bundled() {
                 say!("{name:<14} {description}");
@@ -185,24 +232,6 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
-}
-
-const MAX_RESOLUTION: u32 = 1 << 14;
-
-fn resolution(args: &RenderArgs, camera: &CameraData) -> Result<(u32, u32), String> {
-    let (sw, sh) = (camera.width.max(1), camera.height.max(1));
-    let (w, h) = match (args.width, args.height) {
-        (Some(w), Some(h)) => (w, h),
-        (Some(w), None) => (w, ((w as u64 * sh as u64) / sw as u64).max(1) as u32),
-        (None, Some(h)) => (((h as u64 * sw as u64) / sh as u64).max(1) as u32, h),
-        (None, None) => (sw, sh),
-    };
-    if w == 0 || h == 0 || w > MAX_RESOLUTION || h > MAX_RESOLUTION {
-        return Err(format!(
-            "resolution {w}x{h} is impossible: each side must be 1..={MAX_RESOLUTION}"
-        ));
-    }
-    Ok((w, h))
 }
 
 /// How a render ended.
@@ -229,15 +258,7 @@ fn install_interrupt_handler() -> CliResult {
 }
 
 fn validate(args: &RenderArgs) -> Result<Budget, String> {
-    let budget = match (args.spp, args.time) {
-        (Some(0), _) => return Err("--spp must be at least 1".into()),
-        (Some(n), _) => Budget::Samples(n),
-        (None, Some(t)) if !(t.is_finite() && t > 0.0 && t < 1e7) => {
-            return Err(format!("--time {t} is impossible: give a positive number of seconds"))
-        }
-        (None, Some(t)) => Budget::Time(Duration::from_secs_f64(t)),
-        (None, None) => Budget::Samples(16),
-    };
+    let budget = Budget::from_args(args.spp, args.time, "--spp", 16)?;
     if args.max_depth == Some(0) {
         return Err("--max-depth must be at least 1".into());
     }
@@ -287,7 +308,8 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     let scene_path = bundled::resolve_scene(args.scene.as_deref()).map_err(|e| e.to_string())?;
     let scene_file = loader::scene_file_path(&scene_path).map_err(|e| e.to_string())?;
     let data = loader::load_scene(&scene_path).map_err(|e| e.to_string())?;
-    let (width, height) = resolution(&args, &data.camera)?;
+    let (width, height) =
+        render::resolution(args.width, args.height, (data.camera.width, data.camera.height))?;
     let slice = args.first_iteration.is_some();
     let keep_sums = slice || args.keep_sums;
 
@@ -350,12 +372,7 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
             scene_path.display()
         );
     }
-    let threads =
-        args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| format!("cannot start {threads} threads: {e}"))?;
+    let (pool, threads) = render::thread_pool(args.threads)?;
     if STOP.load(Ordering::SeqCst) && resumed_iterations == 0 {
         eprintln!("interrupted before the first iteration: nothing written");
         return Ok(Finished::Interrupted);
@@ -524,18 +541,11 @@ fn parse_technique(text: &str) -> Result<(u32, u32), String> {
 }
 
 fn progress_bar(budget: &Budget, quiet: bool) -> ProgressBar {
-    if quiet {
-        return ProgressBar::hidden();
-    }
     let (len, template) = match budget {
         Budget::Samples(n) => (*n as u64, "{bar:40} {pos}/{len} iterations, ETA {eta} ({msg})"),
         Budget::Time(t) => (t.as_millis() as u64, "{bar:40} {elapsed} of the time budget ({msg})"),
     };
-    let bar = ProgressBar::new(len);
-    if let Ok(style) = ProgressStyle::with_template(template) {
-        bar.set_style(style);
-    }
-    bar
+    render::progress_bar(len, template, quiet)
 }
 
 fn write_atomically(path: &Path, bytes: &[u8]) -> CliResult {
@@ -575,6 +585,59 @@ fn run_merge(parts: &[PathBuf], output: &Path, exposure: f32) -> CliResult {
     );
     say!("wrote {} and {}", output.display(), png.display());
     Ok(())
+}
+
+fn run_experiment(args: ExperimentArgs) -> CliResult {
+    let config = ovcm::experiment::Config {
+        scenes: args.scenes,
+        algorithms: args.algos,
+        budget: Budget::from_args(args.iterations, args.time, "--iterations", 16)?,
+        width: args.width,
+        height: args.height,
+        max_depth: args.max_depth,
+        seed: args.seed,
+        threads: args.threads,
+        out: args.out,
+        json: args.json,
+        reference_dir: args.reference_dir,
+        command_line: command_line(),
+        quiet: args.quiet,
+    };
+    let report = ovcm::experiment::run(&config)?;
+    for scene in &report.scenes {
+        let note = scene.reference_note.as_deref().map_or(String::new(), |n| format!("; {n}"));
+        say!(
+            "{} ({}x{}{note})\n{}",
+            scene.name,
+            scene.width,
+            scene.height,
+            ovcm::report::markdown_table(scene)
+        );
+    }
+    let out = config.out.display();
+    say!("wrote {out}/report.md and {out}/report.html, images in {out}/SCENE/");
+    if let Some(json) = &config.json {
+        say!("wrote {}", json.display());
+    }
+    Ok(())
+}
+
+/// This process's command line, quoted for a POSIX shell where needed.
+fn command_line() -> String {
+    // The program as `ovcm`, not the path it was started by.
+    std::iter::once("ovcm".to_owned())
+        .chain(std::env::args().skip(1))
+        .map(|a| {
+            let plain = !a.is_empty()
+                && a.chars().all(|c| c.is_ascii_alphanumeric() || "-_./=,:+@%".contains(c));
+            if plain {
+                a
+            } else {
+                format!("'{}'", a.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn run_compare(a: &Path, b: &Path, json: bool) -> CliResult {

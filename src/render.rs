@@ -28,6 +28,78 @@ pub enum Budget {
     Time(Duration),
 }
 
+impl Budget {
+    /// The budget of a command line: `samples` iterations (its flag named `samples_flag` in
+    /// messages) or `time` seconds, `default_samples` iterations if neither is given. Zero
+    /// iterations and a time that is not a positive, finite number of seconds are refused.
+    pub fn from_args(
+        samples: Option<u32>,
+        time: Option<f64>,
+        samples_flag: &str,
+        default_samples: u32,
+    ) -> Result<Budget, String> {
+        match (samples, time) {
+            (Some(0), _) => Err(format!("{samples_flag} must be at least 1")),
+            (Some(n), _) => Ok(Budget::Samples(n)),
+            (None, Some(t)) if !(t.is_finite() && t > 0.0 && t < 1e7) => {
+                Err(format!("--time {t} is impossible: give a positive number of seconds"))
+            }
+            (None, Some(t)) => Ok(Budget::Time(Duration::from_secs_f64(t))),
+            (None, None) => Ok(Budget::Samples(default_samples)),
+        }
+    }
+}
+
+/// Largest image side a render accepts.
+pub const MAX_RESOLUTION: u32 = 1 << 14;
+
+/// The resolution of a render asked for `width` × `height` of a scene whose own is `scene`:
+/// both given, both used; one given, the other keeps the scene's aspect ratio; none, the
+/// scene's. Each side must be 1..=[`MAX_RESOLUTION`].
+pub fn resolution(
+    width: Option<u32>,
+    height: Option<u32>,
+    scene: (u32, u32),
+) -> Result<(u32, u32), String> {
+    let (sw, sh) = (scene.0.max(1), scene.1.max(1));
+    let (w, h) = match (width, height) {
+        (Some(w), Some(h)) => (w, h),
+        (Some(w), None) => (w, ((w as u64 * sh as u64) / sw as u64).max(1) as u32),
+        (None, Some(h)) => (((h as u64 * sw as u64) / sh as u64).max(1) as u32, h),
+        (None, None) => (sw, sh),
+    };
+    if w == 0 || h == 0 || w > MAX_RESOLUTION || h > MAX_RESOLUTION {
+        return Err(format!(
+            "resolution {w}x{h} is impossible: each side must be 1..={MAX_RESOLUTION}"
+        ));
+    }
+    Ok((w, h))
+}
+
+/// A rayon pool of `threads` workers (default: all cores), and its size.
+pub fn thread_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize), String> {
+    let threads =
+        threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| format!("cannot start {threads} threads: {e}"))?;
+    Ok((pool, threads))
+}
+
+/// A progress bar of `len` steps drawn with the indicatif `template` on standard error;
+/// hidden with `quiet`, and (indicatif's rule) when standard error is not a terminal.
+pub fn progress_bar(len: u64, template: &str, quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(template) {
+        bar.set_style(style);
+    }
+    bar
+}
+
 /// Everything a render needs besides the scene. Serialised (`serde`) as the record of what
 /// made an image: checkpoints and slices are combined only when these agree, except for the
 /// fields that do not change the image ([`crate::identity::NOT_IMAGE_SETTINGS`]).

@@ -1,0 +1,576 @@
+//! `ovcm experiment`: algorithms × scenes at one budget, with per-pixel σ images (the
+//! chapter's Figure 31-6), s̄, relMSE against a reference and efficiency, reported as
+//! Markdown, HTML and JSON ([`crate::report`]).
+//!
+//! Layout of the output folder `DIR`:
+//!
+//! ```text
+//! DIR/report.md  DIR/report.html
+//! DIR/SCENE/ALGO.exr  ALGO.png  ALGO-crop.png            the render, its centre quarter at 2×
+//! DIR/SCENE/ALGO-sigma.exr  ALGO-sigma.png  ALGO-sigma-crop.png
+//! ```
+//!
+//! σ is, per pixel and channel, the sample standard deviation of one iteration's estimate
+//! ([`Film::pixel_std`]); s̄ its image mean ([`Film::mean_pixel_std`]). The σ PNGs map the
+//! channel mean of σ linearly onto viridis over `[0, sigma_scale]`, one scale per scene
+//! shared by all its algorithms (the 99th percentile of their σ), so that they compare.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::colormap;
+use crate::compare;
+use crate::embree::Device;
+use crate::film::Film;
+use crate::image_io::{self, Image, ImageMetadata};
+use crate::integrator::{self, Algorithm};
+use crate::memory;
+use crate::render::{self, Budget, Control, RenderSettings, RenderStart};
+use crate::scene::{bundled, loader, Scene, SceneData};
+
+/// The algorithms run when none are named.
+pub const DEFAULT_ALGORITHMS: [Algorithm; 4] =
+    [Algorithm::Bpt, Algorithm::Vcm, Algorithm::Ovcm, Algorithm::VcmStar];
+
+/// The percentile of a scene's σ values (over all its algorithms) that is the top of its σ
+/// colour scale.
+pub const SIGMA_SCALE_PERCENTILE: f64 = 0.99;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Scene folders, `.toml` files or bundled names; empty: the bundled scenes with a
+    /// reference.
+    pub scenes: Vec<String>,
+    pub algorithms: Vec<Algorithm>,
+    /// Per run.
+    pub budget: Budget,
+    /// Resolution; default: the reference's if there is one, else the scene's test resolution.
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    pub max_depth: Option<u32>,
+    pub seed: u64,
+    pub threads: Option<usize>,
+    pub out: PathBuf,
+    pub json: Option<PathBuf>,
+    /// Where references are looked for, as `DIR/SCENE/reference.exr` or `DIR/SCENE.exr`;
+    /// default: `reference.exr` in the scene's folder.
+    pub reference_dir: Option<PathBuf>,
+    /// The command line, for the report.
+    pub command_line: String,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+/// Everything an experiment measured; serialised as the `--json` file.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub command: String,
+    /// UTC, ISO 8601.
+    pub date: String,
+    pub machine: Machine,
+    /// `"8 iterations per run"` or `"5 s per run"`.
+    pub budget: String,
+    pub seed: u64,
+    pub scenes: Vec<SceneReport>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Machine {
+    pub threads: usize,
+    pub cores: usize,
+    pub cpu: Option<String>,
+    pub os: String,
+    pub ovcm_version: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SceneReport {
+    pub name: String,
+    pub width: u32,
+    pub height: u32,
+    pub max_depth: u32,
+    /// The reference the relMSE is against, if any.
+    pub reference: Option<String>,
+    /// Why there is no relMSE, when there is none.
+    pub reference_note: Option<String>,
+    /// The σ value shown as the top (yellow) of this scene's σ PNGs.
+    pub sigma_scale: f32,
+    pub runs: Vec<RunReport>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RunReport {
+    pub algorithm: Algorithm,
+    /// Why the algorithm was not run on this scene (then the numbers are absent).
+    pub not_run: Option<String>,
+    pub iterations: Option<u32>,
+    pub seconds: Option<f64>,
+    /// s̄: the image mean of σ.
+    pub mean_pixel_std: Option<f64>,
+    pub rel_mse: Option<f64>,
+    pub rmse: Option<f64>,
+    /// 1 / (relMSE × seconds).
+    pub efficiency: Option<f64>,
+    /// Efficiency over the best of the scene's.
+    pub relative_efficiency: Option<f64>,
+    pub nonfinite_samples: Option<u64>,
+    pub files: Option<RunFiles>,
+}
+
+/// A run's files, relative to the output folder.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunFiles {
+    pub image_exr: String,
+    pub image_png: String,
+    pub image_crop_png: String,
+    pub sigma_exr: String,
+    pub sigma_png: String,
+    pub sigma_crop_png: String,
+}
+
+impl RunFiles {
+    /// The PNGs, in the order the HTML shows them: render, σ, render crop, σ crop.
+    pub fn pngs(&self) -> [&str; 4] {
+        [&self.image_png, &self.sigma_png, &self.image_crop_png, &self.sigma_crop_png]
+    }
+
+    fn new(scene: &str, algorithm: Algorithm) -> RunFiles {
+        let f = |suffix: &str| format!("{scene}/{algorithm}{suffix}");
+        RunFiles {
+            image_exr: f(".exr"),
+            image_png: f(".png"),
+            image_crop_png: f("-crop.png"),
+            sigma_exr: f("-sigma.exr"),
+            sigma_png: f("-sigma.png"),
+            sigma_crop_png: f("-sigma-crop.png"),
+        }
+    }
+}
+
+/// A scene, loaded, with its resolution and reference.
+struct Planned {
+    data: SceneData,
+    width: u32,
+    height: u32,
+    reference: Option<(PathBuf, Image)>,
+    reference_note: Option<String>,
+}
+
+/// The scenes a run names, or the bundled ones with a reference.
+fn scene_args(config: &Config) -> Vec<String> {
+    if !config.scenes.is_empty() {
+        return config.scenes.clone();
+    }
+    bundled::list_bundled()
+        .into_iter()
+        .map(|(name, _)| name)
+        .filter(|name| find_reference(config, &bundled::bundled_scenes_dir().join(name), name))
+        .collect()
+}
+
+fn reference_candidates(config: &Config, scene_dir: &Path, name: &str) -> Vec<PathBuf> {
+    match &config.reference_dir {
+        Some(dir) => vec![dir.join(name).join("reference.exr"), dir.join(format!("{name}.exr"))],
+        None => vec![scene_dir.join("reference.exr")],
+    }
+}
+
+fn find_reference(config: &Config, scene_dir: &Path, name: &str) -> bool {
+    reference_candidates(config, scene_dir, name).iter().any(|p| p.is_file())
+}
+
+fn plan(config: &Config, arg: &str) -> Result<Planned, String> {
+    let path = bundled::resolve_scene(Some(arg)).map_err(|e| e.to_string())?;
+    let data = loader::load_scene(&path).map_err(|e| e.to_string())?;
+    let scene_dir = if path.is_dir() {
+        path.clone()
+    } else {
+        path.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+    };
+    let reference_path =
+        reference_candidates(config, &scene_dir, &data.name).into_iter().find(|p| p.is_file());
+    let reference = match reference_path {
+        Some(p) => {
+            let (image, _) = image_io::read_exr(&p).map_err(|e| format!("reference: {e}"))?;
+            Some((p, image))
+        }
+        None => None,
+    };
+    let native = match (&reference, config.width.or(config.height)) {
+        (Some((_, r)), None) => (r.width, r.height),
+        (_, None) => data.test_resolution,
+        (_, Some(_)) => (data.camera.width, data.camera.height),
+    };
+    let (width, height) = render::resolution(config.width, config.height, native)
+        .map_err(|e| format!("scene {}: {e}", data.name))?;
+    let mut reference_note = None;
+    let reference = match reference {
+        Some((p, r)) if (r.width, r.height) != (width, height) => {
+            reference_note = Some(format!(
+                "no relMSE: the reference {} is {}x{}, the renders {width}x{height}",
+                p.display(),
+                r.width,
+                r.height
+            ));
+            None
+        }
+        Some(found) => Some(found),
+        None => {
+            reference_note = Some("no relMSE: no reference found".to_owned());
+            None
+        }
+    };
+    Ok(Planned { data, width, height, reference, reference_note })
+}
+
+/// Runs the experiment, writes its images and reports, and returns what it measured. Errors
+/// (an unknown scene, an unwritable output, a failed write) stop it with a message; an
+/// algorithm a scene cannot run is reported as not run.
+pub fn run(config: &Config) -> Result<Report, String> {
+    if config.algorithms.is_empty() {
+        return Err("--algos names no algorithm".into());
+    }
+    if config.threads == Some(0) {
+        return Err("--threads must be at least 1".into());
+    }
+    if config.max_depth == Some(0) {
+        return Err("--max-depth must be at least 1".into());
+    }
+    let mut algorithms = config.algorithms.clone();
+    let mut seen = Vec::new();
+    algorithms.retain(|a| {
+        let new = !seen.contains(a);
+        seen.push(*a);
+        new
+    });
+
+    let args = scene_args(config);
+    if args.is_empty() {
+        return Err("no scenes: none named, and no bundled scene has a reference".into());
+    }
+    let mut planned = Vec::with_capacity(args.len());
+    for arg in &args {
+        let p = plan(config, arg)?;
+        if planned.iter().any(|q: &Planned| q.data.name == p.data.name) {
+            return Err(format!(
+                "two scenes are named {} (their outputs would share DIR/{0}/)",
+                p.data.name
+            ));
+        }
+        planned.push(p);
+    }
+
+    // Fail before the renders, not after them.
+    std::fs::create_dir_all(&config.out)
+        .map_err(|e| format!("--out {}: cannot create the folder: {e}", config.out.display()))?;
+    if !config.out.is_dir() {
+        return Err(format!("--out {}: not a folder", config.out.display()));
+    }
+    image_io::check_writable(config.out.join("report.md")).map_err(|e| e.to_string())?;
+    if let Some(json) = &config.json {
+        image_io::check_writable(json).map_err(|e| e.to_string())?;
+    }
+    for p in &planned {
+        let dir = config.out.join(&p.data.name);
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| format!("{}: cannot create the folder: {e}", dir.display()))?;
+        image_io::check_writable(dir.join("probe.exr")).map_err(|e| e.to_string())?;
+    }
+
+    let device = Device::new().map_err(|e| e.to_string())?;
+    let (pool, threads) = render::thread_pool(config.threads)?;
+    let runs = (planned.len() * algorithms.len()) as u64;
+    let (per_run, template) = match config.budget {
+        Budget::Samples(n) => {
+            (u64::from(n), "{bar:40} {pos}/{len} iterations of all runs, ETA {eta} ({msg})")
+        }
+        Budget::Time(t) => {
+            (t.as_millis().max(1) as u64, "{bar:40} {elapsed} of the runs' time ({msg})")
+        }
+    };
+    let bar = render::progress_bar(runs * per_run, template, config.quiet);
+
+    let mut scenes = Vec::with_capacity(planned.len());
+    let mut run_index = 0u64;
+    for p in planned {
+        let report =
+            run_scene(config, &algorithms, p, &device, &pool, &bar, &mut run_index, per_run)?;
+        scenes.push(report);
+    }
+    bar.finish_and_clear();
+
+    let report = Report {
+        command: config.command_line.clone(),
+        date: utc_now(),
+        machine: Machine {
+            threads,
+            cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            cpu: cpu_model(),
+            os: format!("{} {}", std::env::consts::OS, std::env::consts::ARCH),
+            ovcm_version: env!("CARGO_PKG_VERSION").to_owned(),
+        },
+        budget: match config.budget {
+            Budget::Samples(n) => format!("{n} iterations per run"),
+            Budget::Time(t) => format!("{} s per run", t.as_secs_f64()),
+        },
+        seed: config.seed,
+        scenes,
+    };
+    crate::report::write_all(&report, &config.out).map_err(|e| e.to_string())?;
+    if let Some(json) = &config.json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+        image_io::write_file_atomically(json, |w| std::io::Write::write_all(w, text.as_bytes()))
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(report)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_scene(
+    config: &Config,
+    algorithms: &[Algorithm],
+    planned: Planned,
+    device: &Device,
+    pool: &rayon::ThreadPool,
+    bar: &indicatif::ProgressBar,
+    run_index: &mut u64,
+    per_run: u64,
+) -> Result<SceneReport, String> {
+    let Planned { data, width, height, reference, reference_note } = planned;
+    let name = data.name.clone();
+    let max_depth = config.max_depth.unwrap_or(data.max_depth);
+    let triangles: usize = data.meshes.iter().map(|m| m.triangles.len()).sum();
+    let scene = Scene::new(device, data).map_err(|e| e.to_string())?;
+    let mut runs = Vec::with_capacity(algorithms.len());
+    // Per run that rendered: its σ image, for the PNGs written once the scale is known.
+    let mut sigmas: Vec<Option<Image>> = Vec::with_capacity(algorithms.len());
+    for &algorithm in algorithms {
+        let base = *run_index * per_run;
+        *run_index += 1;
+        let mut settings = RenderSettings::new(algorithm, width, height, config.budget);
+        settings.max_depth = max_depth;
+        settings.seed = config.seed;
+        settings.packet_width = device.preferred_packet_width();
+        let refused = integrator::check(&settings, &scene).err().or_else(|| {
+            let needed = memory::estimate(&settings, triangles, false);
+            memory::check(&needed, None).err()
+        });
+        if let Some(reason) = refused {
+            runs.push(not_run(algorithm, reason));
+            sigmas.push(None);
+            bar.set_position(base + per_run);
+            continue;
+        }
+        let integrator = integrator::build(&settings, &scene);
+        let label = format!("{name} {algorithm}");
+        let result = pool.install(|| {
+            render::render_slice(
+                &scene,
+                &settings,
+                integrator.as_ref(),
+                RenderStart::default(),
+                &mut |state| {
+                    let step = match settings.budget {
+                        Budget::Samples(_) => u64::from(state.iterations_done),
+                        Budget::Time(_) => state.elapsed.as_millis() as u64,
+                    };
+                    bar.set_position(base + step.min(per_run));
+                    bar.set_message(format!("{label}: {} it", state.iterations_done));
+                    Control::Continue
+                },
+            )
+        });
+        bar.set_position(base + per_run);
+        let files = RunFiles::new(&name, algorithm);
+        let image = result.film.to_image();
+        let sigma = sigma_image(&result.film);
+        let metadata = |what: String| ImageMetadata {
+            scene: name.clone(),
+            algorithm: what,
+            spp: u64::from(result.iterations),
+            seed: config.seed,
+            seconds: result.seconds,
+        };
+        let out = |file: &str| config.out.join(file);
+        let io = |e: image_io::ImageError| e.to_string();
+        image_io::write_exr(out(&files.image_exr), &image, &metadata(algorithm.to_string()))
+            .map_err(io)?;
+        image_io::write_png(out(&files.image_png), &image, 0.0).map_err(io)?;
+        image_io::write_png(out(&files.image_crop_png), &image_io::centre_crop_2x(&image), 0.0)
+            .map_err(io)?;
+        image_io::write_exr(out(&files.sigma_exr), &sigma, &metadata(format!("{algorithm} sigma")))
+            .map_err(io)?;
+        let comparison = reference
+            .as_ref()
+            .map(|(_, r)| compare::compare(&image, r))
+            .transpose()
+            .map_err(|e| format!("{name} {algorithm} vs its reference: {e}"))?;
+        let rel_mse = comparison.as_ref().map(|c| c.rel_mse);
+        let efficiency =
+            rel_mse.map(|m| 1.0 / (m * result.seconds)).filter(|e| e.is_finite() && *e > 0.0);
+        runs.push(RunReport {
+            algorithm,
+            not_run: None,
+            iterations: Some(result.iterations),
+            seconds: Some(result.seconds),
+            mean_pixel_std: Some(result.film.mean_pixel_std()),
+            rel_mse,
+            rmse: comparison.as_ref().map(|c| c.rmse),
+            efficiency,
+            relative_efficiency: None,
+            nonfinite_samples: Some(result.film.nonfinite_count()),
+            files: Some(files),
+        });
+        sigmas.push(Some(sigma));
+    }
+
+    let sigma_scale = sigma_scale(sigmas.iter().flatten());
+    for (run, sigma) in runs.iter().zip(&sigmas) {
+        let (Some(files), Some(sigma)) = (&run.files, sigma) else { continue };
+        write_sigma_png(&config.out.join(&files.sigma_png), sigma, sigma_scale)?;
+        write_sigma_png(
+            &config.out.join(&files.sigma_crop_png),
+            &image_io::centre_crop_2x(sigma),
+            sigma_scale,
+        )?;
+    }
+    let best = runs
+        .iter()
+        .filter_map(|r| r.efficiency)
+        .fold(None, |m: Option<f64>, e| Some(m.map_or(e, |m| m.max(e))));
+    for r in &mut runs {
+        r.relative_efficiency = r.efficiency.zip(best).map(|(e, b)| e / b);
+    }
+    Ok(SceneReport {
+        name,
+        width,
+        height,
+        max_depth,
+        reference: reference.map(|(p, _)| p.display().to_string()),
+        reference_note,
+        sigma_scale,
+        runs,
+    })
+}
+
+fn not_run(algorithm: Algorithm, reason: String) -> RunReport {
+    RunReport {
+        algorithm,
+        not_run: Some(reason),
+        iterations: None,
+        seconds: None,
+        mean_pixel_std: None,
+        rel_mse: None,
+        rmse: None,
+        efficiency: None,
+        relative_efficiency: None,
+        nonfinite_samples: None,
+        files: None,
+    }
+}
+
+/// The σ image of a film: per pixel and channel, the sample standard deviation of one
+/// iteration's estimate ([`Film::pixel_std`]).
+pub fn sigma_image(film: &Film) -> Image {
+    Image { width: film.width(), height: film.height(), pixels: film.pixel_std() }
+}
+
+/// The value a σ PNG shows: the channel mean of σ.
+fn sigma_value(p: crate::spectrum::Rgb) -> f32 {
+    p.element_sum() / 3.0
+}
+
+/// The top of a scene's σ colour scale: the [`SIGMA_SCALE_PERCENTILE`] of the σ values of all
+/// its images; 1 when that is not positive (e.g. no image, or one iteration).
+pub fn sigma_scale<'a>(images: impl Iterator<Item = &'a Image>) -> f32 {
+    let mut values: Vec<f32> = images
+        .flat_map(|i| i.pixels.iter().map(|&p| sigma_value(p)))
+        .filter(|v| v.is_finite())
+        .collect();
+    if values.is_empty() {
+        return 1.0;
+    }
+    values.sort_by(f32::total_cmp);
+    let k = ((values.len() - 1) as f64 * SIGMA_SCALE_PERCENTILE).round() as usize;
+    let scale = values[k.min(values.len() - 1)];
+    if scale > 0.0 {
+        scale
+    } else {
+        1.0
+    }
+}
+
+fn write_sigma_png(path: &Path, sigma: &Image, scale: f32) -> Result<(), String> {
+    let values: Vec<f32> = sigma.pixels.iter().map(|&p| sigma_value(p)).collect();
+    let data = colormap::false_colour(&values, scale);
+    image_io::write_png_srgb8(path, sigma.width, sigma.height, &data).map_err(|e| e.to_string())
+}
+
+/// The CPU's model name from `/proc/cpuinfo`, where there is one.
+fn cpu_model() -> Option<String> {
+    let text = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    text.lines()
+        .find(|l| l.starts_with("model name"))
+        .and_then(|l| l.split_once(':'))
+        .map(|(_, v)| v.trim().to_owned())
+}
+
+/// Now, UTC, as `YYYY-MM-DD HH:MM:SS UTC`.
+fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    format_utc(secs)
+}
+
+/// Seconds since the Unix epoch as a UTC date and time (H. Hinnant's days-to-civil).
+pub fn format_utc(secs: u64) -> String {
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02} {:02}:{:02}:{:02} UTC",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spectrum::Rgb;
+
+    #[test]
+    fn dates() {
+        assert_eq!(format_utc(0), "1970-01-01 00:00:00 UTC");
+        assert_eq!(format_utc(951_782_400), "2000-02-29 00:00:00 UTC");
+        assert_eq!(format_utc(1_798_691_655), "2026-12-31 04:34:15 UTC");
+    }
+
+    #[test]
+    fn sigma_scale_is_a_high_percentile_of_all_images() {
+        let a = Image {
+            width: 100,
+            height: 1,
+            pixels: (0..100).map(|k| Rgb::splat(k as f32)).collect(),
+        };
+        let b = Image::filled(100, 1, Rgb::splat(1000.0));
+        // 200 values: 0..99 and a hundred 1000s; the 99th percentile is 1000.
+        assert_eq!(sigma_scale([&a, &b].into_iter()), 1000.0);
+        // a alone: index round(99 × 0.99) = 98.
+        assert_eq!(sigma_scale(std::iter::once(&a)), 98.0);
+        assert_eq!(sigma_scale(std::iter::empty()), 1.0);
+        assert_eq!(sigma_scale(std::iter::once(&Image::filled(2, 2, Rgb::ZERO))), 1.0);
+    }
+}

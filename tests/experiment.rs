@@ -1,0 +1,335 @@
+//! `ovcm experiment`: its files and reports, its numbers against the written images and a
+//! hand computation, and its refusals.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use ovcm::embree::Device;
+use ovcm::film::Film;
+use ovcm::image_io::{self, Image};
+use ovcm::integrator::Algorithm;
+use ovcm::render::{self, Budget, Control, RenderSettings, RenderStart};
+use ovcm::scene::{bundled, loader, Scene};
+use ovcm::spectrum::Rgb;
+
+fn ovcm(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ovcm")).args(args).current_dir(dir).output().expect("runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Asserts a clean failure (exit 1 or clap's 2, no panic) whose message has every needle.
+fn fails_with(o: &Output, needles: &[&str]) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "should fail: {err}");
+    assert!(matches!(o.status.code(), Some(1 | 2)), "an error exit, not a crash: {err}");
+    assert!(!err.contains("panicked"), "panicked: {err}");
+    for n in needles {
+        assert!(err.contains(n), "message should mention {n:?}: {err}");
+    }
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
+    let reader = decoder.read_info().unwrap();
+    let info = reader.info();
+    (info.width, info.height)
+}
+
+fn image_mean(image: &Image) -> f64 {
+    let total: f64 = image.pixels.iter().map(|p| f64::from(p.element_sum())).sum();
+    total / (3.0 * image.pixels.len() as f64)
+}
+
+#[test]
+fn two_algorithms_on_cornell_box_write_reports_and_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = ovcm(
+        &[
+            "experiment",
+            "cornell-box",
+            "--algos",
+            "bpt,vcm",
+            "--iterations",
+            "3",
+            "--width",
+            "16",
+            "--height",
+            "16",
+            "--out",
+            "out",
+            "--json",
+            "numbers.json",
+            "--quiet",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("out");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for needle in ["## cornell-box", "| bpt | 3 |", "| vcm | 3 |", "--algos bpt,vcm", "threads"] {
+        assert!(md.contains(needle), "report.md lacks {needle:?}:\n{md}");
+    }
+    assert!(md.contains("16x16") && md.contains("128x128"), "says why there is no relMSE:\n{md}");
+    for algo in ["bpt", "vcm"] {
+        for suffix in [".png", "-crop.png", "-sigma.png", "-sigma-crop.png"] {
+            let png = out.join("cornell-box").join(format!("{algo}{suffix}"));
+            assert_eq!(png_size(&png), (16, 16), "{}", png.display());
+        }
+        for suffix in [".exr", "-sigma.exr"] {
+            let (image, _) =
+                image_io::read_exr(out.join("cornell-box").join(format!("{algo}{suffix}")))
+                    .unwrap();
+            assert_eq!((image.width, image.height), (16, 16));
+        }
+        assert!(html.contains(&format!("src=\"cornell-box/{algo}-sigma.png\"")), "{html}");
+    }
+    // Every image the HTML shows exists, relative to the report.
+    let sources: Vec<&str> =
+        html.split("src=\"").skip(1).map(|s| s.split('"').next().unwrap()).collect();
+    assert_eq!(sources.len(), 8, "render, σ and their crops for two algorithms");
+    for s in sources {
+        assert!(out.join(s).is_file(), "{s} is not a file");
+    }
+
+    // The JSON's s̄ is the mean of the σ EXR written; the σ PNG scale is the scene's.
+    let numbers = json(&dir.path().join("numbers.json"));
+    let scene = &numbers["scenes"][0];
+    assert_eq!(scene["name"], "cornell-box");
+    assert!(scene["sigma_scale"].as_f64().unwrap() > 0.0);
+    let runs = scene["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    for run in runs {
+        assert_eq!(run["iterations"], 3);
+        assert!(run["rel_mse"].is_null(), "no reference at 16x16");
+        let s_bar = run["mean_pixel_std"].as_f64().unwrap();
+        let sigma_path = out.join(run["files"]["sigma_exr"].as_str().unwrap());
+        let (sigma, _) = image_io::read_exr(sigma_path).unwrap();
+        let mean = image_mean(&sigma);
+        assert!(s_bar > 0.0, "a noisy render has σ > 0");
+        assert!((s_bar - mean).abs() <= 1e-5 * s_bar, "s̄ {s_bar} vs σ EXR mean {mean}");
+    }
+}
+
+#[test]
+fn at_the_reference_resolution_relmse_and_efficiency_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = ovcm(
+        &[
+            "experiment",
+            "cornell-box",
+            "--algos",
+            "pt,bpt",
+            "--iterations",
+            "2",
+            "--out",
+            "out",
+            "--json",
+            "n.json",
+            "-q",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let numbers = json(&dir.path().join("n.json"));
+    let scene = &numbers["scenes"][0];
+    assert_eq!((scene["width"].as_u64(), scene["height"].as_u64()), (Some(128), Some(128)));
+    let reference = scene["reference"].as_str().expect("the bundled reference");
+    let (reference, _) = image_io::read_exr(reference).unwrap();
+    let mut best = 0.0f64;
+    for run in scene["runs"].as_array().unwrap() {
+        let (image, _) = image_io::read_exr(
+            dir.path().join("out").join(run["files"]["image_exr"].as_str().unwrap()),
+        )
+        .unwrap();
+        let expected = ovcm::compare::compare(&image, &reference).unwrap().rel_mse;
+        let rel_mse = run["rel_mse"].as_f64().unwrap();
+        assert_eq!(rel_mse, expected);
+        let seconds = run["seconds"].as_f64().unwrap();
+        let efficiency = run["efficiency"].as_f64().unwrap();
+        assert!((efficiency - 1.0 / (rel_mse * seconds)).abs() <= 1e-9 * efficiency);
+        best = best.max(efficiency);
+    }
+    for run in scene["runs"].as_array().unwrap() {
+        let relative = run["relative_efficiency"].as_f64().unwrap();
+        assert!((relative - run["efficiency"].as_f64().unwrap() / best).abs() < 1e-12);
+    }
+    let md = std::fs::read_to_string(dir.path().join("out/report.md")).unwrap();
+    assert!(md.contains("| 1.00 |"), "the best has relative efficiency 1:\n{md}");
+}
+
+#[test]
+fn sigma_is_the_sample_standard_deviation_of_the_iterations() {
+    // Pixel 0: estimates 1, 3, 8 (camera 1, 2, 6 plus splats 0, 1, 2) in R, 2 in G always;
+    // pixel 1: a single non-finite estimate among 4, 4, 10.
+    let mut film = Film::new(2, 1);
+    let iterations: [([Rgb; 2], [Rgb; 2]); 4] = [
+        ([Rgb::new(1.0, 2.0, 0.0), Rgb::splat(4.0)], [Rgb::ZERO; 2]),
+        ([Rgb::new(2.0, 2.0, 0.0), Rgb::splat(4.0)], [Rgb::new(1.0, 0.0, 0.0), Rgb::ZERO]),
+        ([Rgb::new(6.0, 2.0, 0.0), Rgb::splat(f32::NAN)], [Rgb::new(2.0, 0.0, 0.0), Rgb::ZERO]),
+        ([Rgb::new(3.0, 2.0, 5.0), Rgb::splat(10.0)], [Rgb::ZERO; 2]),
+    ];
+    for (camera, splats) in &iterations {
+        film.add_iteration(camera, Some(splats));
+    }
+    // By hand: the sample standard deviation (n − 1) of each pixel's finite estimates.
+    let std = |xs: &[f64]| {
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    };
+    let expected = [
+        [std(&[1.0, 3.0, 8.0, 3.0]), 0.0, std(&[0.0, 0.0, 0.0, 5.0])],
+        [std(&[4.0, 4.0, 10.0]); 3],
+    ];
+    let sigma = ovcm::experiment::sigma_image(&film);
+    assert_eq!((sigma.width, sigma.height), (2, 1));
+    for (p, e) in sigma.pixels.iter().zip(expected) {
+        for c in 0..3 {
+            assert!((f64::from(p[c]) - e[c]).abs() < 1e-6, "{p:?} vs {e:?}");
+        }
+    }
+    // Not the standard deviation of the mean, which is smaller by √n.
+    assert!((f64::from(sigma.pixels[1].x) - 12f64.sqrt()).abs() < 1e-6);
+    let s_bar = expected.iter().flatten().sum::<f64>() / 6.0;
+    assert!((film.mean_pixel_std() - s_bar).abs() < 1e-9, "{}", film.mean_pixel_std());
+}
+
+#[test]
+fn the_sigma_exr_matches_the_per_iteration_estimates_of_the_same_render() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["experiment", "cornell-box", "--algos", "pt", "--iterations", "4", "--seed", "7"];
+    let size = ["--width", "12", "--height", "12", "--out", "out", "-q"];
+    let o = ovcm(&[&args[..], &size[..]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (sigma, _) = image_io::read_exr(dir.path().join("out/cornell-box/pt-sigma.exr")).unwrap();
+
+    // The same render through the library, keeping each iteration's estimates (the difference
+    // of the film's sums between iterations).
+    let path = bundled::resolve_scene(Some("cornell-box")).unwrap();
+    let data = loader::load_scene(&path).unwrap();
+    let device = Device::new().unwrap();
+    let mut settings = RenderSettings::new(Algorithm::Pt, 12, 12, Budget::Samples(4));
+    settings.seed = 7;
+    settings.max_depth = data.max_depth;
+    settings.packet_width = device.preferred_packet_width();
+    let scene = Scene::new(&device, data).unwrap();
+    let integrator = ovcm::integrator::build(&settings, &scene);
+    let mut previous = vec![glam::DVec3::ZERO; 144];
+    let mut estimates: Vec<Vec<glam::DVec3>> = Vec::new();
+    render::render_slice(
+        &scene,
+        &settings,
+        integrator.as_ref(),
+        RenderStart::default(),
+        &mut |s| {
+            let totals: Vec<glam::DVec3> =
+                s.film.sums().iter().zip(s.film.splat_sums()).map(|(a, b)| *a + *b).collect();
+            estimates.push(totals.iter().zip(&previous).map(|(t, p)| *t - *p).collect());
+            previous = totals;
+            Control::Continue
+        },
+    );
+    assert_eq!(estimates.len(), 4);
+    let mut nonzero = 0;
+    for (i, p) in sigma.pixels.iter().enumerate() {
+        for c in 0..3 {
+            let xs: Vec<f64> = estimates.iter().map(|e| e[i][c]).collect();
+            let mean = xs.iter().sum::<f64>() / 4.0;
+            let by_hand = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 3.0).sqrt();
+            let got = f64::from(p[c]);
+            assert!(
+                (got - by_hand).abs() <= 1e-4 * by_hand.max(1e-3),
+                "pixel {i}: {got} vs {by_hand}"
+            );
+            nonzero += usize::from(by_hand > 0.0);
+        }
+    }
+    assert!(nonzero > 100, "a noisy render: {nonzero} channels with σ > 0");
+}
+
+#[test]
+fn an_algorithm_a_scene_cannot_run_is_reported_not_run() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("sky.toml"),
+        r#"
+[camera]
+position = [0, 1, 3]
+look_at = [0, 1, 0]
+fov = 40
+resolution = [8, 8]
+[materials.white]
+type = "diffuse"
+albedo = 0.5
+[[shape]]
+type = "sphere"
+center = [0, 1, 0]
+radius = 0.5
+material = "white"
+[[light]]
+type = "environment"
+radiance = 1
+"#,
+    )
+    .unwrap();
+    let o = ovcm(
+        &[
+            "experiment",
+            "sky.toml",
+            "--algos",
+            "pt,ovcm",
+            "--iterations",
+            "2",
+            "--out",
+            "o",
+            "--json",
+            "n.json",
+            "-q",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "the other algorithms still run: {}", stderr(&o));
+    let numbers = json(&dir.path().join("n.json"));
+    let runs = &numbers["scenes"][0]["runs"];
+    assert_eq!(runs[0]["algorithm"], "pt");
+    assert_eq!(runs[0]["iterations"], 2);
+    assert_eq!(runs[1]["algorithm"], "ovcm");
+    assert!(runs[1]["not_run"].as_str().unwrap().contains("environment"), "{}", runs[1]);
+    assert!(runs[1]["files"].is_null());
+    let md = std::fs::read_to_string(dir.path().join("o/report.md")).unwrap();
+    assert!(md.contains("| ovcm | not run: "), "{md}");
+    assert!(!dir.path().join("o/sky/ovcm.exr").exists());
+    assert!(dir.path().join("o/sky/pt-sigma.png").is_file());
+}
+
+#[test]
+fn bad_input_is_refused_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let quick = ["--iterations", "1", "--width", "8", "--height", "8", "--out", "out", "-q"];
+    let run = |extra: &[&str]| ovcm(&[&["experiment"][..], extra, &quick[..]].concat(), dir.path());
+    fails_with(&run(&["cornell-box", "--algos", "bpt,nonsense"]), &["nonsense"]);
+    fails_with(&run(&["no-such-scene"]), &["no-such-scene", "cornell-box"]);
+    assert!(!dir.path().join("out").exists(), "nothing written for a refused experiment");
+    fails_with(
+        &ovcm(&["experiment", "cornell-box", "--iterations", "0", "--out", "out"], dir.path()),
+        &["--iterations must be at least 1"],
+    );
+    fails_with(
+        &ovcm(&["experiment", "cornell-box", "--time=-1", "--out", "out"], dir.path()),
+        &["--time"],
+    );
+    std::fs::write(dir.path().join("file"), "not a folder").unwrap();
+    fails_with(
+        &ovcm(&["experiment", "cornell-box", "--iterations", "1", "--out", "file"], dir.path()),
+        &["file"],
+    );
+    assert_eq!(std::fs::read_to_string(dir.path().join("file")).unwrap(), "not a folder");
+}
