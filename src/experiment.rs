@@ -16,6 +16,7 @@
 //! shared by all its algorithms (the 99th percentile of their σ), so that they compare.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use serde::Serialize;
 
@@ -61,6 +62,9 @@ pub struct Config {
     pub command_line: String,
     /// No progress bar.
     pub quiet: bool,
+    /// When set (e.g. by Ctrl-C), the current run stops after its iteration and keeps what it
+    /// rendered, the later runs are not run, and the reports are written.
+    pub stop: Option<&'static AtomicBool>,
 }
 
 /// Everything an experiment measured; serialised as the `--json` file.
@@ -73,6 +77,9 @@ pub struct Report {
     /// `"8 iterations per run"` or `"5 s per run"`.
     pub budget: String,
     pub seed: u64,
+    /// Stopped early ([`Config::stop`]): a run has fewer iterations than asked for (or, with a
+    /// time budget, less time), the runs after it are not run.
+    pub interrupted: bool,
     pub scenes: Vec<SceneReport>,
 }
 
@@ -116,6 +123,8 @@ pub struct RunReport {
     /// Efficiency over the best of the scene's.
     pub relative_efficiency: Option<f64>,
     pub nonfinite_samples: Option<u64>,
+    /// The run was stopped before its budget was spent.
+    pub interrupted: bool,
     pub files: Option<RunFiles>,
 }
 
@@ -286,9 +295,10 @@ pub fn run(config: &Config) -> Result<Report, String> {
         Budget::Samples(n) => {
             (u64::from(n), "{bar:40} {pos}/{len} iterations of all runs, ETA {eta} ({msg})")
         }
-        Budget::Time(t) => {
-            (t.as_millis().max(1) as u64, "{bar:40} {elapsed} of the runs' time ({msg})")
-        }
+        Budget::Time(t) => (
+            t.as_millis().max(1) as u64,
+            "{bar:40} {percent}% of the runs' time, ETA {eta} ({msg})",
+        ),
     };
     let bar = render::progress_bar(runs * per_run, template, config.quiet);
 
@@ -316,6 +326,7 @@ pub fn run(config: &Config) -> Result<Report, String> {
             Budget::Time(t) => format!("{} s per run", t.as_secs_f64()),
         },
         seed: config.seed,
+        interrupted: stopped(config),
         scenes,
     };
     crate::report::write_all(&report, &config.out).map_err(|e| e.to_string())?;
@@ -357,6 +368,7 @@ fn run_scene(
             let needed = memory::estimate(&settings, triangles, false);
             memory::check(&needed, None).err()
         });
+        let refused = if stopped(config) { Some("interrupted".to_owned()) } else { refused };
         if let Some(reason) = refused {
             runs.push(not_run(algorithm, reason));
             sigmas.push(None);
@@ -378,7 +390,11 @@ fn run_scene(
                     };
                     bar.set_position(base + step.min(per_run));
                     bar.set_message(format!("{label}: {} it", state.iterations_done));
-                    Control::Continue
+                    if stopped(config) {
+                        Control::Stop
+                    } else {
+                        Control::Continue
+                    }
                 },
             )
         });
@@ -421,6 +437,7 @@ fn run_scene(
             efficiency,
             relative_efficiency: None,
             nonfinite_samples: Some(result.film.nonfinite_count()),
+            interrupted: result.interrupted,
             files: Some(files),
         });
         sigmas.push(Some(sigma));
@@ -455,6 +472,10 @@ fn run_scene(
     })
 }
 
+fn stopped(config: &Config) -> bool {
+    config.stop.is_some_and(|s| s.load(Ordering::SeqCst))
+}
+
 fn not_run(algorithm: Algorithm, reason: String) -> RunReport {
     RunReport {
         algorithm,
@@ -467,6 +488,7 @@ fn not_run(algorithm: Algorithm, reason: String) -> RunReport {
         efficiency: None,
         relative_efficiency: None,
         nonfinite_samples: None,
+        interrupted: false,
         files: None,
     }
 }

@@ -217,7 +217,11 @@ fn main() -> ExitCode {
         },
         Command::Compare { a, b, json } => run_compare(&a, &b, json),
         Command::Merge { parts, output, exposure } => run_merge(&parts, &output, exposure),
-        Command::Experiment(args) => run_experiment(args),
+        Command::Experiment(args) => match run_experiment(args) {
+            Ok(Finished::Interrupted) => return ExitCode::from(EXIT_INTERRUPTED),
+            Ok(Finished::Complete) => Ok(()),
+            Err(e) => Err(e),
+        },
         Command::Scenes => {
             for (name, description) in bundled::list_bundled() {
                 say!("{name:<14} {description}");
@@ -243,15 +247,15 @@ enum Finished {
 
 /// Ctrl-C (and SIGTERM, SIGHUP, as a batch system sends them): the first asks the render to
 /// finish its iteration and write its image and checkpoint, the second exits at once.
-fn install_interrupt_handler() -> CliResult {
-    ctrlc::set_handler(|| {
+fn install_interrupt_handler(what: &'static str) -> CliResult {
+    ctrlc::set_handler(move || {
         if STOP.swap(true, Ordering::SeqCst) {
             eprintln!("\ninterrupted again: exiting without writing");
             std::process::exit(EXIT_INTERRUPTED.into());
         }
         eprintln!(
-            "\ninterrupted: finishing the current iteration, then writing the image and a \
-             checkpoint (interrupt again to exit at once)"
+            "\ninterrupted: finishing the current iteration, then writing {what} (interrupt \
+             again to exit at once)"
         );
     })
     .map_err(|e| format!("cannot install the Ctrl-C handler: {e}"))
@@ -303,7 +307,7 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     let budget = validate(&args)?;
     let max_memory = args.max_memory.as_deref().map(memory::parse_size).transpose();
     let max_memory = max_memory.map_err(|e| format!("--max-memory {e}"))?;
-    install_interrupt_handler()?;
+    install_interrupt_handler("the image and a checkpoint")?;
 
     let scene_path = bundled::resolve_scene(args.scene.as_deref()).map_err(|e| e.to_string())?;
     let scene_file = loader::scene_file_path(&scene_path).map_err(|e| e.to_string())?;
@@ -587,7 +591,8 @@ fn run_merge(parts: &[PathBuf], output: &Path, exposure: f32) -> CliResult {
     Ok(())
 }
 
-fn run_experiment(args: ExperimentArgs) -> CliResult {
+fn run_experiment(args: ExperimentArgs) -> Result<Finished, String> {
+    install_interrupt_handler("the finished runs' images and the reports")?;
     let config = ovcm::experiment::Config {
         scenes: args.scenes,
         algorithms: args.algos,
@@ -602,6 +607,7 @@ fn run_experiment(args: ExperimentArgs) -> CliResult {
         reference_dir: args.reference_dir,
         command_line: command_line(),
         quiet: args.quiet,
+        stop: Some(&STOP),
     };
     let report = ovcm::experiment::run(&config)?;
     for scene in &report.scenes {
@@ -619,7 +625,11 @@ fn run_experiment(args: ExperimentArgs) -> CliResult {
     if let Some(json) = &config.json {
         say!("wrote {}", json.display());
     }
-    Ok(())
+    if report.interrupted {
+        eprintln!("interrupted: the runs after the interrupted one were not run");
+        return Ok(Finished::Interrupted);
+    }
+    Ok(Finished::Complete)
 }
 
 /// This process's command line, quoted for a POSIX shell where needed.

@@ -44,8 +44,9 @@ const HEADERS: [&str; 7] =
 
 /// A run's cells, after the algorithm's.
 fn cells(run: &RunReport) -> Vec<String> {
+    let interrupted = if run.interrupted { " (interrupted)" } else { "" };
     vec![
-        run.iterations.map_or_else(|| "–".to_owned(), |n| n.to_string()),
+        run.iterations.map_or_else(|| "–".to_owned(), |n| format!("{n}{interrupted}")),
         opt(run.seconds, 3),
         opt(run.mean_pixel_std, 4),
         opt(run.rel_mse, 4),
@@ -88,6 +89,9 @@ const LEGEND: &str = "σ: per pixel, the sample standard deviation of one iterat
     (Figure 31-6); s̄: its image mean; efficiency: 1 / (relMSE × seconds); rel. efficiency: \
     over the scene's best.";
 
+const INTERRUPTED: &str = "Interrupted: the run marked (interrupted) stopped before its budget \
+    was spent, the runs after it were not run.";
+
 fn md_escape(text: &str) -> String {
     text.replace('|', "\\|").replace('\n', " ")
 }
@@ -123,6 +127,9 @@ pub fn markdown(report: &Report) -> String {
     let _ = writeln!(s, "```sh\n{}\n```\n", report.command);
     let _ = writeln!(s, "{}  \n{}\n", report.date, budget_line(report));
     let _ = writeln!(s, "{LEGEND}\n");
+    if report.interrupted {
+        let _ = writeln!(s, "**{INTERRUPTED}**\n");
+    }
     for scene in &report.scenes {
         let _ = writeln!(s, "## {}\n", scene.name);
         let _ = writeln!(s, "{}\n", scene_line(scene));
@@ -174,6 +181,9 @@ pub fn html(report: &Report) -> String {
         html_escape(&budget_line(report)),
         html_escape(LEGEND)
     );
+    if report.interrupted {
+        let _ = writeln!(s, "<p><strong>{}</strong></p>", html_escape(INTERRUPTED));
+    }
     for scene in &report.scenes {
         html_scene(&mut s, scene);
     }

@@ -333,3 +333,45 @@ fn bad_input_is_refused_naming_it() {
     );
     assert_eq!(std::fs::read_to_string(dir.path().join("file")).unwrap(), "not a folder");
 }
+
+#[test]
+fn sigint_stops_the_current_run_writes_the_reports_and_exits_130() {
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let args = ["experiment", "cornell-box", "--algos", "pt,vcm", "--iterations", "100000000"];
+    let size = ["--width", "8", "--height", "8", "--out", "out", "--json", "n.json", "-q"];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ovcm"))
+        .args([&args[..], &size[..]].concat())
+        .current_dir(d)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The scene's folder is made after the handler is installed, just before the renders.
+    let start = Instant::now();
+    while !d.join("out/cornell-box").exists() {
+        assert!(start.elapsed() < Duration::from_secs(60), "the experiment did not start");
+        assert!(child.try_wait().unwrap().is_none(), "the experiment ended early");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let kill = Command::new("sh").args(["-c", &format!("kill -INT {}", child.id())]).status();
+    assert!(kill.unwrap().success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "exit 130 after SIGINT: {}", stderr(&o));
+
+    let numbers = json(&d.join("n.json"));
+    assert_eq!(numbers["interrupted"], true);
+    let runs = &numbers["scenes"][0]["runs"];
+    assert_eq!(runs[0]["interrupted"], true);
+    let done = runs[0]["iterations"].as_u64().unwrap();
+    assert!((1..100_000_000).contains(&done), "{done} iterations");
+    assert_eq!(runs[1]["not_run"], "interrupted");
+    let (_, meta) = image_io::read_exr(d.join("out/cornell-box/pt.exr")).unwrap();
+    assert_eq!(meta.unwrap().spp, done, "the image holds the iterations reported");
+    let md = std::fs::read_to_string(d.join("out/report.md")).unwrap();
+    assert!(md.contains(&format!("| pt | {done} (interrupted) |")), "{md}");
+    assert!(md.contains("| vcm | not run: interrupted |"), "{md}");
+}
