@@ -3,6 +3,8 @@
 # seconds, s̄ (mean per-pixel standard deviation of one iteration), and the error against the
 # scene's committed reference (scenes/NAME/reference.exr, 128x128).
 #   scripts/compare-algorithms.sh SCENE SPP "pt bpt vcm ovcm vcm-star" [extra render args]
+# `ovcm experiment` does this for several scenes at once, with σ images, efficiency and
+# Markdown/HTML/JSON reports; this script stays for its extra render arguments.
 set -euo pipefail
 scene=${1:?scene}; spp=${2:?spp}; algos=${3:-"pt lt bpt ppm bpm vcm ovcm vcm-star"}; shift 3 || true
 cd "$(dirname "$0")/.."
