@@ -1,14 +1,23 @@
 //! Claims measured here:
 //! * primary rays traced as Embree packets cost less per ray than one at a time;
 //! * path-tracing throughput (samples/s) on the default scene, the figure the performance
-//!   targets quote (compare ratios within one run, not absolute times).
+//!   targets quote (compare ratios within one run, not absolute times);
+//! * connection (shadow) rays of real scenes, tested for occlusion as Embree packets of 4, 8
+//!   and 16, cost less per ray than one at a time: VCM's vertex connections of cornell-box and
+//!   veach-bidir (each view vertex of a 64² image to the vertices of "its" light sub-path, as
+//!   the renderer pairs them; sub-paths traced with the public API, `benches/common`), in the
+//!   renderer's order (a view vertex's connections in a row) and shuffled (incoherent).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use glam::Vec2;
+use glam::{Vec2, Vec3};
 use ovcm::embree::{query::PacketWidth, query::Width, Coherence, Device, Ray};
 use ovcm::integrator::Algorithm;
 use ovcm::render::{self, Budget, RenderSettings};
+use ovcm::sampling::Sampler;
 use ovcm::scene::{bundled, loader, Scene};
+use std::time::Duration;
+
+mod common;
 
 const SIZE: u32 = 128;
 
@@ -105,5 +114,118 @@ fn connection_shadow_packets(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, primary_ray_packets, path_tracing_throughput, connection_shadow_packets);
+/// VCM's connection shadow rays of `scene`: from each view vertex of a `size`² image to the
+/// vertices of the light sub-path of the same index, where both BSDFs can reflect towards the
+/// other (reflection-only materials: both ends on the side the path arrived from).
+fn connection_rays(scene: &Scene, size: u32) -> Vec<Ray> {
+    let view = common::view_vertices(scene, size, size, 3, 0);
+    let light = common::light_vertices(scene, (size * size) as usize, 3, 0);
+    let mut by_path = vec![Vec::new(); (size * size) as usize];
+    for v in &light {
+        by_path[v.path as usize].push(v);
+    }
+    let side = |n: Vec3, d: Vec3| n.dot(d) > 0.0;
+    let mut rays = Vec::new();
+    for v in &view {
+        for l in &by_path[v.path as usize] {
+            let to_light = l.hit.point - v.hit.point;
+            let distance = to_light.length();
+            if distance < 1e-4 {
+                continue;
+            }
+            let dir = to_light / distance;
+            let (nv, nl) = (v.hit.geometric_normal, l.hit.geometric_normal);
+            if side(nv, v.wo) != side(nv, dir) || side(nl, l.wo) != side(nl, -dir) {
+                continue;
+            }
+            rays.push(v.hit.spawn_shadow(dir, distance));
+        }
+    }
+    rays
+}
+
+fn occluded_packets<const N: usize>(scene: &Scene, rays: &[Ray]) -> usize
+where
+    Width<N>: PacketWidth,
+{
+    rays.chunks(N)
+        .map(|chunk| {
+            let packet: [Ray; N] = std::array::from_fn(|i| chunk[i.min(chunk.len() - 1)]);
+            let valid: [bool; N] = std::array::from_fn(|i| i < chunk.len());
+            let hits = scene.accel().occluded_packet(&packet, &valid, Coherence::Incoherent);
+            hits.iter().filter(|&&h| h).count()
+        })
+        .sum()
+}
+
+fn occluded_single(scene: &Scene, rays: &[Ray]) -> usize {
+    rays.iter().filter(|r| scene.accel().occluded(r)).count()
+}
+
+/// Lane by lane, packets give the single-ray answers (checked before timing).
+fn check_packets<const N: usize>(scene: &Scene, rays: &[Ray], single: &[bool])
+where
+    Width<N>: PacketWidth,
+{
+    for (chunk, expected) in rays.chunks(N).zip(single.chunks(N)) {
+        let packet: [Ray; N] = std::array::from_fn(|i| chunk[i.min(chunk.len() - 1)]);
+        let valid: [bool; N] = std::array::from_fn(|i| i < chunk.len());
+        let got = scene.accel().occluded_packet(&packet, &valid, Coherence::Incoherent);
+        assert_eq!(&got[..chunk.len()], expected, "{}: packet of {N} differs", scene.name);
+    }
+}
+
+fn shuffled(rays: &[Ray]) -> Vec<Ray> {
+    let mut out = rays.to_vec();
+    let mut rng = Sampler::from_seed(0x5eed);
+    for i in (1..out.len()).rev() {
+        let j = ((rng.next_f32() * (i + 1) as f32) as usize).min(i);
+        out.swap(i, j);
+    }
+    out
+}
+
+fn connection_rays_real_scenes(c: &mut Criterion) {
+    let device = Device::new().expect("device");
+    for name in ["cornell-box", "veach-bidir"] {
+        let scene = common::load(&device, name);
+        let ordered = connection_rays(&scene, 64);
+        let single: Vec<bool> = ordered.iter().map(|r| scene.accel().occluded(r)).collect();
+        check_packets::<4>(&scene, &ordered, &single);
+        check_packets::<8>(&scene, &ordered, &single);
+        check_packets::<16>(&scene, &ordered, &single);
+        eprintln!(
+            "{name}: {} connection rays, {:.1} % occluded",
+            ordered.len(),
+            100.0 * single.iter().filter(|&&o| o).count() as f64 / ordered.len() as f64
+        );
+        for (order, rays) in [("renderer order", ordered.clone()), ("shuffled", shuffled(&ordered))]
+        {
+            let mut group = c.benchmark_group(format!("connection rays, {name}, {order}"));
+            group.sample_size(20);
+            group.warm_up_time(Duration::from_millis(300));
+            group.measurement_time(Duration::from_secs(2));
+            group.throughput(Throughput::Elements(rays.len() as u64));
+            group.bench_function("single", |b| b.iter(|| occluded_single(&scene, &rays)));
+            group.bench_function(BenchmarkId::new("packet", 4), |b| {
+                b.iter(|| occluded_packets::<4>(&scene, &rays))
+            });
+            group.bench_function(BenchmarkId::new("packet", 8), |b| {
+                b.iter(|| occluded_packets::<8>(&scene, &rays))
+            });
+            group.bench_function(BenchmarkId::new("packet", 16), |b| {
+                b.iter(|| occluded_packets::<16>(&scene, &rays))
+            });
+            group.finish();
+        }
+    }
+}
+
+criterion_group!(
+    benches,
+    primary_ray_packets,
+    path_tracing_throughput,
+    connection_shadow_packets,
+    connection_rays_real_scenes
+);
 criterion_main!(benches);
