@@ -6,13 +6,16 @@
 //! scene says, on one thread: one full iteration (`Budget::Samples(1)`: light pass, photon map,
 //! camera pass) of `vcm`, `ovcm` and `vcm-star` with the same seed, so the same light and view
 //! sub-paths are sampled (the setup asserts the same primary and bounce ray counts) and only
-//! the weights differ. The integrator is built once per algorithm, outside the timing, so the
+//! the weights differ. A fourth id, `vcm-general` (`vcm --general-mis`: vcm's weights from the
+//! general full-path evaluator, at linear cost), separates the cost of that evaluator, which
+//! this renderer's OVCM and VCM* weights go through, from that of the footprints themselves. The integrator is built once per algorithm, outside the timing, so the
 //! times are the steady-state cost of an iteration (VCM*'s density grid is allocated once per
 //! render, not per iteration). One Criterion group per scene, one id per algorithm.
 //!
 //! Criterion runs the three one after another; on a shared machine a load change between them
 //! moves the ratio. So after the groups the bench also prints, per scene, the ratios of the
-//! median times of interleaved runs (vcm, ovcm, vcm-star, vcm, …): the numbers to quote.
+//! median and of the minimum times of interleaved runs (vcm, ovcm, vcm-star, vcm-general, vcm,
+//! …): the numbers to quote (the minimum is the least disturbed by other load).
 //! `scripts/bench-overhead.sh` gives the same ratios in callgrind instructions (repeatable).
 //!
 //! Memory: every algorithm stores the same `LightVertex` record per light vertex (OVCM's
@@ -20,7 +23,7 @@
 //! `memory::estimate` per algorithm, where VCM* adds its density grid (4 bytes per cell).
 //!
 //! Run: `cargo bench --bench mis_overhead` (a few minutes); `-- --quick` for a smoke run;
-//! `OVCM_MIS_ROUNDS=N` sets the interleaved rounds (default 15).
+//! `OVCM_MIS_ROUNDS=N` sets the interleaved rounds (default 30).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use ovcm::embree::Device;
@@ -34,12 +37,20 @@ use std::time::{Duration, Instant};
 mod common;
 
 const SCENES: [&str; 5] = ["cornell-box", "veach-bidir", "pool", "glossy", "big-mesh"];
-const ALGORITHMS: [Algorithm; 3] = [Algorithm::Vcm, Algorithm::Ovcm, Algorithm::VcmStar];
+/// (name, algorithm, `general_mis`): the three, and vcm weighed by the general full-path
+/// evaluator (the same weights as vcm at linear cost), which OVCM and VCM* also use.
+const VARIANTS: [(&str, Algorithm, bool); 4] = [
+    ("vcm", Algorithm::Vcm, false),
+    ("ovcm", Algorithm::Ovcm, false),
+    ("vcm-star", Algorithm::VcmStar, false),
+    ("vcm-general", Algorithm::Vcm, true),
+];
 const SIZE: u32 = 48;
 const SEED: u64 = 7;
 
-fn settings(device: &Device, scene: &Scene, algorithm: Algorithm) -> RenderSettings {
+fn settings(device: &Device, scene: &Scene, algorithm: Algorithm, general: bool) -> RenderSettings {
     RenderSettings {
+        general_mis: general,
         max_depth: scene.max_depth,
         seed: SEED,
         packet_width: device.preferred_packet_width(),
@@ -53,20 +64,21 @@ fn iteration(scene: &Scene, settings: &RenderSettings, integrator: &dyn Integrat
 }
 
 struct Prepared {
+    name: &'static str,
     settings: RenderSettings,
     integrator: Box<dyn Integrator>,
 }
 
 fn prepare(device: &Device, scene: &Scene, pool: &rayon::ThreadPool) -> Vec<Prepared> {
-    let prepared: Vec<Prepared> = ALGORITHMS
+    let prepared: Vec<Prepared> = VARIANTS
         .iter()
-        .map(|&algorithm| {
-            let settings = settings(device, scene, algorithm);
+        .map(|&(name, algorithm, general)| {
+            let settings = settings(device, scene, algorithm, general);
             integrator::check(&settings, scene).unwrap_or_else(|e| {
                 panic!("{}: {algorithm} would fall back to vcm: {e}", scene.name)
             });
             let integrator = integrator::build(&settings, scene);
-            Prepared { settings, integrator }
+            Prepared { name, settings, integrator }
         })
         .collect();
     // Same seed, same sub-paths: the weights do not change what is traced.
@@ -80,7 +92,7 @@ fn prepare(device: &Device, scene: &Scene, pool: &rayon::ThreadPool) -> Vec<Prep
             (rays[0].primary, rays[0].bounce),
             "{}: {} traces other sub-paths than vcm",
             scene.name,
-            p.settings.algorithm
+            p.name
         );
     }
     // Memory: the estimate's total per algorithm, and the parts vcm does not have.
@@ -100,12 +112,12 @@ fn prepare(device: &Device, scene: &Scene, pool: &rayon::ThreadPool) -> Vec<Prep
                 .collect();
             let extra =
                 if extra.is_empty() { String::new() } else { format!(" (+ {})", extra.join(", ")) };
-            format!("{} {}{extra}", p.settings.algorithm, memory::Bytes(e.total()))
+            format!("{} {}{extra}", p.name, memory::Bytes(e.total()))
         })
         .collect();
     eprintln!(
-        "{} {SIZE}², max depth {}: rays/iteration {} (shadow rays vcm/ovcm/vcm-star: {}); \
-         LightVertex {} bytes, the same record for all three; memory estimate: {}",
+        "{} {SIZE}², max depth {}: rays/iteration {} (shadow rays vcm/ovcm/vcm-star/vcm-general: {}); \
+         LightVertex {} bytes, the same record for all; memory estimate: {}",
         scene.name,
         scene.max_depth,
         rays[0].total(),
@@ -132,7 +144,7 @@ fn mis_overhead(c: &mut Criterion) {
         group.measurement_time(Duration::from_secs(3));
         group.throughput(Throughput::Elements(u64::from(SIZE * SIZE)));
         for p in &prepared {
-            group.bench_function(BenchmarkId::from_parameter(p.settings.algorithm), |b| {
+            group.bench_function(BenchmarkId::from_parameter(p.name), |b| {
                 b.iter(|| pool.install(|| iteration(&scene, &p.settings, p.integrator.as_ref())))
             });
         }
@@ -145,13 +157,25 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-/// Interleaved runs; prints the ratios of the median times to vcm's.
+/// A table row: the scene, vcm's time and the ratios, from one statistic per variant.
+fn row(name: &str, t: &[f64]) -> String {
+    format!(
+        "| {name} | {:.2} ms | {:.3} | {:.3} | {:.3} | {:.3} |",
+        t[0] * 1e3,
+        t[1] / t[0],
+        t[2] / t[0],
+        t[3] / t[0],
+        t[1] / t[3]
+    )
+}
+
+/// Interleaved runs; prints the ratios of the median and of the minimum times to vcm's.
 fn interleaved_ratios(_: &mut Criterion) {
     let rounds: usize =
-        std::env::var("OVCM_MIS_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(15).max(1);
+        std::env::var("OVCM_MIS_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(30).max(1);
     let device = Device::new().expect("Embree device");
     let pool = one_thread();
-    let mut lines = Vec::new();
+    let (mut medians, mut minima) = (Vec::new(), Vec::new());
     for name in SCENES {
         let scene = common::load(&device, name);
         let prepared = prepare(&device, &scene, &pool);
@@ -165,23 +189,27 @@ fn interleaved_ratios(_: &mut Criterion) {
                 }
             }
         });
-        let medians: Vec<f64> = times.iter_mut().map(|t| median(t)).collect();
-        lines.push(format!(
-            "| {name} | {:.2} ms | {:.3} | {:.3} |",
-            medians[0] * 1e3,
-            medians[1] / medians[0],
-            medians[2] / medians[0]
-        ));
+        let median_t: Vec<f64> = times.iter_mut().map(|t| median(t)).collect();
+        let min_t: Vec<f64> =
+            times.iter().map(|t| t.iter().copied().fold(f64::MAX, f64::min)).collect();
+        medians.push(row(name, &median_t));
+        minima.push(row(name, &min_t));
     }
-    println!("\ninterleaved, median of {rounds} rounds, {SIZE}², 1 thread:");
-    println!("| scene | vcm iteration | ovcm/vcm | vcm-star/vcm |");
-    println!("|---|---|---|---|");
-    for l in lines {
-        println!("{l}");
+    for (what, lines) in [("median", medians), ("minimum (best)", minima)] {
+        println!("\ninterleaved, {what} of {rounds} rounds, {SIZE}², 1 thread:");
+        println!(
+            "| scene | vcm iteration | ovcm/vcm | vcm-star/vcm | vcm-general/vcm | \
+             ovcm/vcm-general |"
+        );
+        println!("|---|---|---|---|---|---|");
+        for l in lines {
+            println!("{l}");
+        }
     }
     println!(
-        "(the chapter's claim: ovcm/vcm within 1.003–1.03; the memory per light vertex is \
-         the same, see the LightVertex line above)"
+        "(the chapter's claim: ovcm/vcm within 1.003–1.03; ovcm/vcm-general is OVCM's cost \
+         over the same evaluator; the memory per light vertex is the same, see the LightVertex \
+         lines above)"
     );
 }
 
