@@ -6,7 +6,11 @@
 //!   and 16, cost less per ray than one at a time: VCM's vertex connections of cornell-box and
 //!   veach-bidir (each view vertex of a 64² image to the vertices of "its" light sub-path, as
 //!   the renderer pairs them; sub-paths traced with the public API, `benches/common`), in the
-//!   renderer's order (a view vertex's connections in a row) and shuffled (incoherent).
+//!   renderer's order (a view vertex's connections in a row) and shuffled (incoherent); the
+//!   setup checks that packets give the single rays' answers, and after the groups the four
+//!   ways are also run interleaved (best of `OVCM_TRAVERSAL_ROUNDS`, default 30), the numbers
+//!   to quote on a shared machine. `cargo bench --bench traversal -- "connection rays,"` runs
+//!   only these.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use glam::{Vec2, Vec3};
@@ -195,9 +199,11 @@ fn connection_rays_real_scenes(c: &mut Criterion) {
         check_packets::<8>(&scene, &ordered, &single);
         check_packets::<16>(&scene, &ordered, &single);
         eprintln!(
-            "{name}: {} connection rays, {:.1} % occluded",
+            "{name}: {} connection rays, {:.1} % occluded; packets agree with single rays; \
+             device's native packet width {}",
             ordered.len(),
-            100.0 * single.iter().filter(|&&o| o).count() as f64 / ordered.len() as f64
+            100.0 * single.iter().filter(|&&o| o).count() as f64 / ordered.len() as f64,
+            device.preferred_packet_width()
         );
         for (order, rays) in [("renderer order", ordered.clone()), ("shuffled", shuffled(&ordered))]
         {
@@ -221,11 +227,49 @@ fn connection_rays_real_scenes(c: &mut Criterion) {
     }
 }
 
+/// The same rays, the four ways interleaved (single, 4, 8, 16, single, …), best of `rounds`
+/// each: Mrays/s and the ratio to single rays, less disturbed by other load than Criterion's
+/// one-after-the-other groups.
+fn connection_rays_interleaved(_: &mut Criterion) {
+    let rounds: usize =
+        std::env::var("OVCM_TRAVERSAL_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(30);
+    let device = Device::new().expect("device");
+    println!("\nconnection rays, best of {rounds} interleaved rounds (Mrays/s, ×single):");
+    println!("| scene, order | single | packet 4 | packet 8 | packet 16 |");
+    println!("|---|---|---|---|---|");
+    for name in ["cornell-box", "veach-bidir"] {
+        let scene = common::load(&device, name);
+        let ordered = connection_rays(&scene, 64);
+        for (order, rays) in [("renderer order", ordered.clone()), ("shuffled", shuffled(&ordered))]
+        {
+            let runs: [&dyn Fn() -> usize; 4] = [
+                &|| occluded_single(&scene, &rays),
+                &|| occluded_packets::<4>(&scene, &rays),
+                &|| occluded_packets::<8>(&scene, &rays),
+                &|| occluded_packets::<16>(&scene, &rays),
+            ];
+            let mut best = [f64::MAX; 4];
+            for _ in 0..rounds.max(1) {
+                for (run, best) in runs.iter().zip(&mut best) {
+                    let start = std::time::Instant::now();
+                    std::hint::black_box(run());
+                    *best = best.min(start.elapsed().as_secs_f64());
+                }
+            }
+            let mrays = |t: f64| rays.len() as f64 / t * 1e-6;
+            let cells: Vec<String> =
+                best.iter().map(|&t| format!("{:.2} ({:.2}×)", mrays(t), best[0] / t)).collect();
+            println!("| {name}, {order} | {} |", cells.join(" | "));
+        }
+    }
+}
+
 criterion_group!(
     benches,
     primary_ray_packets,
     path_tracing_throughput,
     connection_shadow_packets,
-    connection_rays_real_scenes
+    connection_rays_real_scenes,
+    connection_rays_interleaved
 );
 criterion_main!(benches);
