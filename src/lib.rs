@@ -23,6 +23,7 @@ pub mod memory;
 pub mod merge;
 pub mod mis;
 pub mod photon;
+pub mod profile;
 pub mod render;
 pub mod report;
 pub mod sampling;

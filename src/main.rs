@@ -64,8 +64,34 @@ enum Command {
     /// Run algorithms × scenes at one budget: renders, σ images, s̄, relMSE and efficiency,
     /// reported in DIR/report.md and DIR/report.html.
     Experiment(ExperimentArgs),
+    /// Where a render's time goes (phases, Embree, BSDFs, MIS weights, photon map), and its
+    /// rays replayed through Embree alone: the traversal-only limit.
+    Profile(ProfileArgs),
     /// List the bundled scenes.
     Scenes,
+}
+
+#[derive(Args)]
+struct ProfileArgs {
+    /// Scene folder, .toml file or bundled scene name [default: cornell-box].
+    scene: Option<String>,
+    #[arg(long, value_enum, default_value_t = Algorithm::Vcm)]
+    algo: Algorithm,
+    /// Iterations (samples per pixel) of each of the two renders.
+    #[arg(long, default_value_t = 4)]
+    spp: u32,
+    /// Resolution [default: the scene's test resolution].
+    #[arg(long)]
+    width: Option<u32>,
+    #[arg(long)]
+    height: Option<u32>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Also write the measurements as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -234,6 +260,7 @@ fn main() -> ExitCode {
             Ok(Finished::Complete) => Ok(()),
             Err(e) => Err(e),
         },
+        Command::Profile(args) => run_profile(args),
         Command::Scenes => {
             for (name, description) in bundled::list_bundled() {
                 say!("{name:<14} {description}");
@@ -694,6 +721,36 @@ fn run_compare(a: &Path, b: &Path, json: bool) -> CliResult {
         say!("{}", serde_json::to_string_pretty(&comparison).map_err(|e| e.to_string())?);
     } else {
         say!("{comparison}");
+    }
+    Ok(())
+}
+
+fn run_profile(args: ProfileArgs) -> CliResult {
+    if args.spp == 0 {
+        return Err("--spp 0 is impossible: give at least 1".into());
+    }
+    let scene_path = bundled::resolve_scene(args.scene.as_deref()).map_err(|e| e.to_string())?;
+    let data = loader::load_scene(&scene_path).map_err(|e| e.to_string())?;
+    let (width, height) = render::resolution(args.width, args.height, data.test_resolution)?;
+    let device = Device::new().map_err(|e| e.to_string())?;
+    let mut settings = RenderSettings::new(args.algo, width, height, Budget::Samples(args.spp));
+    settings.max_depth = data.max_depth;
+    settings.seed = args.seed;
+    settings.packet_width = device.preferred_packet_width();
+    let triangles = data.meshes.iter().map(|m| m.triangles.len()).sum();
+    memory::check(&memory::estimate(&settings, triangles, false), None)?;
+    let scene = Scene::new(&device, data).map_err(|e| e.to_string())?;
+    ovcm::integrator::check(&settings, &scene)?;
+    if let Some(json) = &args.json {
+        image_io::check_writable(json).map_err(|e| e.to_string())?;
+    }
+    let (pool, threads) = render::thread_pool(args.threads)?;
+    let report = pool.install(|| ovcm::profile::run(&scene, &settings, threads));
+    say!("{}", report.to_text());
+    if let Some(json) = &args.json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+        image_io::write_file_atomically(json, |w| std::io::Write::write_all(w, text.as_bytes()))
+            .map_err(|e| e.to_string())?;
     }
     Ok(())
 }

@@ -8,6 +8,7 @@ use crate::camera::Camera;
 use crate::embree::{query::PacketWidth, query::Width, Coherence, Ray};
 use crate::film::Film;
 use crate::integrator::{Algorithm, Integrator, IterationPass, RayCounts};
+use crate::profile::{self, Kind};
 use crate::sampling::{Sampler, Stream};
 use crate::scene::Scene;
 use crate::spectrum::Rgb;
@@ -331,7 +332,9 @@ pub fn render_slice(
             break;
         }
         let mut pass_rays = RayCounts::default();
-        let pass = tracer.begin_iteration(scene, &camera, settings.seed, iteration, &mut pass_rays);
+        let pass = profile::time(Kind::LightPass, || {
+            tracer.begin_iteration(scene, &camera, settings.seed, iteration, &mut pass_rays)
+        });
         let pass = pass.as_ref();
         rays.add(&pass_rays);
         // One monomorphised tile loop per packet width, chosen once.
@@ -340,15 +343,17 @@ pub fn render_slice(
             16 => render_tile::<16>,
             _ => render_tile::<8>,
         };
-        tiles
-            .par_iter()
-            .map(|tile| {
-                let mut counts = RayCounts::default();
-                let pixels =
-                    render_tile(scene, &camera, pass, tile, settings, iteration, &mut counts);
-                (pixels, counts)
-            })
-            .collect_into_vec(&mut tile_results);
+        profile::time(Kind::CameraPass, || {
+            tiles
+                .par_iter()
+                .map(|tile| {
+                    let mut counts = RayCounts::default();
+                    let pixels =
+                        render_tile(scene, &camera, pass, tile, settings, iteration, &mut counts);
+                    (pixels, counts)
+                })
+                .collect_into_vec(&mut tile_results)
+        });
         for (tile, (pixels, counts)) in tiles.iter().zip(&tile_results) {
             rays.add(counts);
             let tile_width = (tile.x1 - tile.x0) as usize;
@@ -358,7 +363,7 @@ pub fn render_slice(
                     .copy_from_slice(&pixels[row * tile_width..(row + 1) * tile_width]);
             }
         }
-        film.add_iteration(&estimates, pass.splats());
+        profile::time(Kind::Film, || film.add_iteration(&estimates, pass.splats()));
         done += 1;
         let state = IterationState {
             film: &film,
@@ -427,7 +432,10 @@ where
             valid[lane] = true;
             samplers[lane] = Some(sampler);
         }
-        let hits = scene.accel().intersect_packet(&packet, &valid, Coherence::Coherent);
+        profile::record_primary(&packet[..chunk.len()]);
+        let hits = profile::time(Kind::PrimaryPackets, || {
+            scene.accel().intersect_packet(&packet, &valid, Coherence::Coherent)
+        });
         rays.primary += chunk.len() as u64;
         for lane in 0..chunk.len() {
             let Some(sampler) = samplers[lane].as_mut() else { continue };

@@ -25,6 +25,7 @@ use crate::mis::full_path::{FullPath, FullVertex, MergeSetup, Technique, Techniq
 use crate::mis::vcm_sums::{self, PartialSums, VcmWeights};
 use crate::photon::density::PhotonDensity;
 use crate::photon::{KdTree, Positioned};
+use crate::profile::{self, Kind};
 use crate::sampling::{Sampler, Stream};
 use crate::scene::{Scene, SurfaceHit};
 use crate::spectrum::{max_component, Rgb};
@@ -406,7 +407,7 @@ impl Integrator for Vcm {
         }
         if self.use_vm {
             let photons = pass.light_vertices.iter().filter(|v| v.connectable()).copied().collect();
-            pass.photons = Some(KdTree::build(photons));
+            pass.photons = Some(profile::time(Kind::PhotonMapBuild, || KdTree::build(photons)));
         }
         Box::new(pass)
     }
@@ -607,12 +608,14 @@ impl VcmPass<'_> {
         }
         let weighting = self.engine.settings.weighting;
         let mut weight = |camera_pdf_a: f32, pixel_pdf_w: f32, distance: f32| match weighting {
-            Weighting::Fast => vcm_sums::camera_connection_weight(
-                &self.k.mis,
-                &v.sums,
-                camera_pdf_a,
-                eval.pdf_w_rev,
-            ),
+            Weighting::Fast => profile::time(Kind::Mis, || {
+                vcm_sums::camera_connection_weight(
+                    &self.k.mis,
+                    &v.sums,
+                    camera_pdf_a,
+                    eval.pdf_w_rev,
+                )
+            }),
             _ => {
                 scratch.light_tracing(
                     path,
@@ -943,7 +946,9 @@ impl VcmPass<'_> {
             scratch.emitter_hit(at.view, pick, pdf_pos, pdf_dir);
             scratch.weight(self, Technique::Connection { s: at.view.len() })
         } else {
-            vcm_sums::emitter_hit_weight(&state.sums, direct_pdf_a, emission_pdf_w)
+            profile::time(Kind::Mis, || {
+                vcm_sums::emitter_hit_weight(&state.sums, direct_pdf_a, emission_pdf_w)
+            })
         };
         radiance * weight
     }
@@ -979,7 +984,9 @@ impl VcmPass<'_> {
         } else {
             let direct_pdf_w = pick * env.pdf_incident_w();
             let emission_pdf_w = pick * pdf_pos * pdf_dir;
-            vcm_sums::emitter_hit_weight(&state.sums, direct_pdf_w, emission_pdf_w)
+            profile::time(Kind::Mis, || {
+                vcm_sums::emitter_hit_weight(&state.sums, direct_pdf_w, emission_pdf_w)
+            })
         };
         env.radiance * weight
     }
@@ -1048,17 +1055,19 @@ impl VcmPass<'_> {
             // emission to direct sampling is d² (the area density 1 converted at distance d).
             let direct_pdf_w =
                 if matches!(light, Light::Point(_)) { ls.distance * ls.distance } else { ls.pdf_w };
-            vcm_sums::next_event_weight(
-                &self.k.mis,
-                &state.sums,
-                pick,
-                direct_pdf_w,
-                ls.emission_pdf_a * ls.emission_pdf_w,
-                cos_to_light,
-                ls.cos_at_light,
-                bsdf_fwd_w,
-                eval.pdf_w_rev,
-            )
+            profile::time(Kind::Mis, || {
+                vcm_sums::next_event_weight(
+                    &self.k.mis,
+                    &state.sums,
+                    pick,
+                    direct_pdf_w,
+                    ls.emission_pdf_a * ls.emission_pdf_w,
+                    cos_to_light,
+                    ls.cos_at_light,
+                    bsdf_fwd_w,
+                    eval.pdf_w_rev,
+                )
+            })
         };
         eval.f * ls.arriving * (weight * cos_to_light / (pick * ls.pdf_w))
     }
@@ -1128,15 +1137,17 @@ impl VcmPass<'_> {
                 scratch.connection(at.view, &path[..=j], info, &link);
                 scratch.weight(self, Technique::Connection { s: at.view.len() })
             } else {
-                vcm_sums::connection_weight(
-                    &self.k.mis,
-                    &state.sums,
-                    &v.sums,
-                    camera_pdf_a,
-                    light_pdf_a,
-                    camera_eval.pdf_w_rev,
-                    light_eval.pdf_w_rev,
-                )
+                profile::time(Kind::Mis, || {
+                    vcm_sums::connection_weight(
+                        &self.k.mis,
+                        &state.sums,
+                        &v.sums,
+                        camera_pdf_a,
+                        light_pdf_a,
+                        camera_eval.pdf_w_rev,
+                        light_eval.pdf_w_rev,
+                    )
+                })
             };
             let contribution = unweighted * weight;
             if !contribution.is_finite() {
@@ -1159,25 +1170,35 @@ impl VcmPass<'_> {
         let ppm = self.engine.ppm;
         let general = self.general();
         let mut sum = Rgb::ZERO;
-        photons.for_each_within(at.surface.point, k.radius, |v| {
-            if v.path_length + state.path_length > max_depth {
-                return;
-            }
-            let eval = at.bsdf.eval(at.wo, v.wo, TransportMode::Radiance);
-            if eval.f == Rgb::ZERO {
-                return;
-            }
-            let weight = if ppm {
-                1.0
-            } else if general {
-                let info = &self.paths[v.path as usize];
-                let path = &self.light_vertices[info.start as usize..=v.index as usize];
-                scratch.merge(at.view, path, info, eval.pdf_w_fwd, eval.pdf_w_rev);
-                scratch.weight(self, Technique::Merge { i: at.view.len() - 1 })
-            } else {
-                vcm_sums::merge_weight(&k.mis, &state.sums, &v.sums, eval.pdf_w_fwd, eval.pdf_w_rev)
-            };
-            sum += eval.f * v.throughput * weight;
+        profile::time(Kind::PhotonQuery, || {
+            photons.for_each_within(at.surface.point, k.radius, |v| {
+                if v.path_length + state.path_length > max_depth {
+                    return;
+                }
+                let eval = at.bsdf.eval(at.wo, v.wo, TransportMode::Radiance);
+                if eval.f == Rgb::ZERO {
+                    return;
+                }
+                let weight = if ppm {
+                    1.0
+                } else if general {
+                    let info = &self.paths[v.path as usize];
+                    let path = &self.light_vertices[info.start as usize..=v.index as usize];
+                    scratch.merge(at.view, path, info, eval.pdf_w_fwd, eval.pdf_w_rev);
+                    scratch.weight(self, Technique::Merge { i: at.view.len() - 1 })
+                } else {
+                    profile::time(Kind::Mis, || {
+                        vcm_sums::merge_weight(
+                            &k.mis,
+                            &state.sums,
+                            &v.sums,
+                            eval.pdf_w_fwd,
+                            eval.pdf_w_rev,
+                        )
+                    })
+                };
+                sum += eval.f * v.throughput * weight;
+            })
         });
         sum * k.vm_normalization
     }
@@ -1540,6 +1561,10 @@ impl GeneralPath {
 
     /// The balance weight of `technique` on the assembled path under the pass's heuristic.
     fn weight(&mut self, pass: &VcmPass, technique: Technique) -> f32 {
+        profile::time(Kind::Mis, || self.weight_untimed(pass, technique))
+    }
+
+    fn weight_untimed(&mut self, pass: &VcmPass, technique: Technique) -> f32 {
         self.reuse_factors(pass);
         let setup = MergeSetup {
             merge_area: (PI * pass.k.radius * pass.k.radius) as f64,

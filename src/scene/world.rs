@@ -9,6 +9,7 @@ use crate::light::{
     TriangleLight,
 };
 use crate::material::Material;
+use crate::profile::{self, Kind};
 use crate::spectrum::Rgb;
 use glam::{Vec3, Vec4};
 
@@ -200,11 +201,14 @@ impl Scene {
 
     /// The closest surface along `ray` (whose direction must be unit length).
     pub fn intersect(&self, ray: &Ray) -> Option<SurfaceHit> {
-        self.accel.intersect(ray).map(|hit| self.surface_hit(ray, &hit))
+        profile::record(ray, false);
+        let hit = profile::time(Kind::ClosestHit, || self.accel.intersect(ray));
+        hit.map(|hit| self.surface_hit(ray, &hit))
     }
 
     pub fn occluded(&self, ray: &Ray) -> bool {
-        self.accel.occluded(ray)
+        profile::record(ray, true);
+        profile::time(Kind::Occlusion, || self.accel.occluded(ray))
     }
 
     /// Turns an Embree hit of `ray` into the surface it hit.
