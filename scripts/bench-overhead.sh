@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # OVCM's and VCM*'s cost over the constant-cost VCM, two ways, side by side:
-#   * instructions under `valgrind --tool=callgrind` (repeatable on a shared, noisy machine);
+#   * instructions of two iterations under `valgrind --tool=callgrind` (repeatable on a
+#     shared, noisy machine);
 #   * wall time of the same renders (hyperfine-free: best of 3).
 # Same seed, so the same light and view sub-paths are sampled; only the weights differ.
 #   scripts/bench-overhead.sh [SCENE ...]     (default: every bundled scene; big-mesh small)
@@ -13,16 +14,21 @@ scenes=("$@")
 [ ${#scenes[@]} -gt 0 ] || scenes=(cornell-box veach-bidir pool glossy big-mesh)
 export OVCM_GENERATED_TRIANGLES=${OVCM_GENERATED_TRIANGLES:-100000}
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
-args=(--spp 2 --width 64 --height 64 --threads 1 --seed 3 --quiet)
+args=(--width 64 --height 64 --threads 1 --seed 3 --quiet)
 
-instructions() { # scene algo
+total_instructions() { # scene algo spp
     valgrind --tool=callgrind --callgrind-out-file="$tmp/cg" "$bin" render "$1" --algo "$2" \
-        "${args[@]}" -o "$tmp/$2.exr" 2>&1 >/dev/null | sed -n 's/.*I *refs: *//p' | tr -d ,
+        "${args[@]}" --spp "$3" -o "$tmp/$2.exr" 2>&1 >/dev/null | sed -n 's/.*I *refs: *//p' | tr -d ,
+}
+instructions() { # scene algo: the instructions of 2 iterations, without loading, BVH build and
+    # output (the difference of a 3- and a 1-iteration run), which would dilute the ratio on
+    # scenes whose generated meshes take long to build.
+    echo $(( $(total_instructions "$1" "$2" 3) - $(total_instructions "$1" "$2" 1) ))
 }
 seconds() { # scene algo: best of 3 wall-clock runs
     local best=""
     for _ in 1 2 3; do
-        "$bin" render "$1" --algo "$2" "${args[@]}" -o "$tmp/$2.exr" --stats-json "$tmp/s.json" >/dev/null
+        "$bin" render "$1" --algo "$2" "${args[@]}" --spp 2 -o "$tmp/$2.exr" --stats-json "$tmp/s.json" >/dev/null
         t=$(python3 -c "import json;print(json.load(open('$tmp/s.json'))['seconds'])")
         best=$(python3 -c "print(min(float('$t'), float('${best:-inf}')))")
     done

@@ -89,6 +89,9 @@ struct ProfileArgs {
     seed: u64,
     #[arg(long)]
     threads: Option<usize>,
+    /// Light sub-paths per iteration [default: one per pixel].
+    #[arg(long)]
+    light_paths: Option<usize>,
     /// Also write the measurements as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -737,6 +740,10 @@ fn run_profile(args: ProfileArgs) -> CliResult {
     settings.max_depth = data.max_depth;
     settings.seed = args.seed;
     settings.packet_width = device.preferred_packet_width();
+    if args.light_paths == Some(0) {
+        return Err("--light-paths 0 is impossible: give at least 1".into());
+    }
+    settings.light_paths = args.light_paths;
     let triangles = data.meshes.iter().map(|m| m.triangles.len()).sum();
     memory::check(&memory::estimate(&settings, triangles, false), None)?;
     let scene = Scene::new(&device, data).map_err(|e| e.to_string())?;

@@ -82,6 +82,8 @@ static RECORDING: AtomicBool = AtomicBool::new(false);
 #[derive(Debug, Clone, Copy, Default)]
 struct Tally {
     calls: u64,
+    /// What the calls processed, where counted ([`count_items`]): photons per build.
+    items: u64,
     timed_calls: u64,
     timed: Duration,
 }
@@ -156,6 +158,14 @@ fn timer_cost() -> Duration {
     })
 }
 
+/// Adds `n` processed items (e.g. the photons of a build) to `kind`'s tally, if timing.
+#[inline]
+pub fn count_items(kind: Kind, n: u64) {
+    if TIMING.load(Ordering::Relaxed) {
+        LOCAL.with(|l| l.borrow_mut().tallies[kind as usize].items += n);
+    }
+}
+
 /// Records a single ray traced for a closest hit (`occlusion == false`) or a shadow query,
 /// if a recording run is on.
 #[inline]
@@ -211,6 +221,8 @@ fn stop() -> Vec<Local> {
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Estimate {
     pub calls: u64,
+    /// Items processed, where counted (photons for the photon-map build), else 0.
+    pub items: u64,
     pub seconds: f64,
 }
 
@@ -223,6 +235,7 @@ pub fn finish_timing() -> Vec<(Kind, Estimate)> {
         for l in &locals {
             let t = l.tallies[kind as usize];
             total.calls += t.calls;
+            total.items += t.items;
             total.timed_calls += t.timed_calls;
             total.timed += t.timed;
         }
@@ -231,7 +244,8 @@ pub fn finish_timing() -> Vec<(Kind, Estimate)> {
         } else {
             0.0
         };
-        (kind, Estimate { calls: total.calls, seconds: mean * total.calls as f64 })
+        let seconds = mean * total.calls as f64;
+        (kind, Estimate { calls: total.calls, items: total.items, seconds })
     })
     .collect()
 }
@@ -401,7 +415,12 @@ impl ProfileReport {
             (Kind::Film.name(), self.kind(Kind::Film).seconds),
         ];
         for (name, seconds) in phases {
-            let _ = writeln!(s, "  {name:<26} {seconds:>8.3} {:>6.1}%", 100.0 * seconds / wall);
+            let _ = write!(s, "  {name:<26} {seconds:>8.3} {:>6.1}%", 100.0 * seconds / wall);
+            let builds = self.kind(Kind::PhotonMapBuild);
+            if name == Kind::PhotonMapBuild.name() && builds.calls > 0 {
+                let _ = write!(s, "   ({} photons a build)", builds.items / builds.calls);
+            }
+            let _ = writeln!(s);
         }
         let thread_time = wall * self.threads as f64;
         let _ = writeln!(

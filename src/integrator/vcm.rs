@@ -406,7 +406,9 @@ impl Integrator for Vcm {
             pass.density = density.read().ok();
         }
         if self.use_vm {
-            let photons = pass.light_vertices.iter().filter(|v| v.connectable()).copied().collect();
+            let photons: Vec<LightVertex> =
+                pass.light_vertices.iter().filter(|v| v.connectable()).copied().collect();
+            profile::count_items(Kind::PhotonMapBuild, photons.len() as u64);
             pass.photons = Some(profile::time(Kind::PhotonMapBuild, || KdTree::build(photons)));
         }
         Box::new(pass)
@@ -737,6 +739,21 @@ impl VcmPass<'_> {
         !matches!(self.engine.settings.weighting, Weighting::Fast)
     }
 
+    /// The state of a view sub-path starting with camera ray `ray`; `None` if the camera
+    /// cannot sample it.
+    fn view_start(&self, ray: &Ray) -> Option<SubPath> {
+        let pixel_pdf_w = self.camera.pdf_w(ray.direction) * self.camera.pixel_count() as f32;
+        is_positive(pixel_pdf_w).then(|| SubPath {
+            throughput: Rgb::ONE,
+            path_length: 1,
+            finite_light: true,
+            specular: true,
+            sums: PartialSums::camera_start(&self.k.mis, pixel_pdf_w),
+            pending_pdf_w: pixel_pdf_w,
+            pending_cos: ray.direction.dot(self.camera.forward),
+        })
+    }
+
     fn trace_view_path(
         &self,
         mut ray: Ray,
@@ -747,19 +764,7 @@ impl VcmPass<'_> {
     ) -> Rgb {
         let engine = self.engine;
         let max_depth = engine.settings.max_depth;
-        let pixel_pdf_w = self.camera.pdf_w(ray.direction) * self.camera.pixel_count() as f32;
-        if !is_positive(pixel_pdf_w) {
-            return Rgb::ZERO;
-        }
-        let mut state = SubPath {
-            throughput: Rgb::ONE,
-            path_length: 1,
-            finite_light: true,
-            specular: true,
-            sums: PartialSums::camera_start(&self.k.mis, pixel_pdf_w),
-            pending_pdf_w: pixel_pdf_w,
-            pending_cos: ray.direction.dot(self.camera.forward),
-        };
+        let Some(mut state) = self.view_start(&ray) else { return Rgb::ZERO };
         // The general evaluator walks whole paths: keep the view sub-path's densities, in
         // buffers that stay with the thread (no allocation per path).
         let general = self.general();
@@ -866,19 +871,7 @@ impl VcmPass<'_> {
     fn probe(&self, mut ray: Ray, first: Option<SurfaceHit>, sampler: &mut Sampler) -> MergeProbe {
         let mut probe = MergeProbe::default();
         let Some(photons) = &self.photons else { return probe };
-        let pixel_pdf_w = self.camera.pdf_w(ray.direction) * self.camera.pixel_count() as f32;
-        if !is_positive(pixel_pdf_w) {
-            return probe;
-        }
-        let mut state = SubPath {
-            throughput: Rgb::ONE,
-            path_length: 1,
-            finite_light: true,
-            specular: true,
-            sums: PartialSums::camera_start(&self.k.mis, pixel_pdf_w),
-            pending_pdf_w: pixel_pdf_w,
-            pending_cos: ray.direction.dot(self.camera.forward),
-        };
+        let Some(mut state) = self.view_start(&ray) else { return probe };
         let mut view = vec![SubPathDensities { own_a: 1.0, ..SubPathDensities::default() }];
         let mut hit = first;
         while let Some(surface) = hit {
