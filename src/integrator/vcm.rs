@@ -21,7 +21,7 @@ use crate::camera::Camera;
 use crate::embree::Ray;
 use crate::light::Light;
 use crate::material::{Bsdf, TransportMode};
-use crate::mis::full_path::{FullPath, FullVertex, MergeSetup, Technique, TechniqueSet};
+use crate::mis::full_path::{FullPath, FullVertex, MergeSetup, Reuse, Technique, TechniqueSet};
 use crate::mis::vcm_sums::{self, PartialSums, VcmWeights};
 use crate::photon::density::PhotonDensity;
 use crate::photon::{KdTree, Positioned};
@@ -1558,13 +1558,22 @@ impl GeneralPath {
     }
 
     fn weight_untimed(&mut self, pass: &VcmPass, technique: Technique) -> f32 {
-        self.reuse_factors(pass);
         let setup = MergeSetup {
             merge_area: (PI * pass.k.radius * pass.k.radius) as f64,
             light_paths: pass.k.light_path_count as f64,
         };
+        let reuse = match pass.engine.settings.weighting {
+            // Eq. 10 inside the weight's own walk: no pass of its own.
+            Weighting::Ovcm { c, epsilon } => {
+                Reuse::Ovcm { light_paths: pass.k.light_path_count, c, epsilon }
+            }
+            _ => {
+                self.reuse_factors(pass);
+                Reuse::PerVertex(&self.reuse)
+            }
+        };
         let set = &pass.engine.techniques;
-        self.path.balance_weight_with(technique, set, &setup, &self.reuse, &mut self.scratch) as f32
+        self.path.balance_weight_with(technique, set, &setup, reuse, &mut self.scratch) as f32
     }
 
     /// The pass's heuristic's reuse factor n_i at every vertex of the assembled path, into

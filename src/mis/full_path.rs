@@ -74,6 +74,16 @@ pub struct MergeSetup {
     pub light_paths: f64,
 }
 
+/// How often a merge at each vertex counts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Reuse<'a> {
+    /// `n_i` given per vertex (indexed like the path's vertices).
+    PerVertex(&'a [f64]),
+    /// OVCM's Eq. 10 from the path's own footprints, computed inside the weight's walk (the
+    /// same values as [`FullPath::ovcm_reuse`], without a pass of their own).
+    Ovcm { light_paths: f32, c: f32, epsilon: f32 },
+}
+
 /// A full path with its source's properties.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct FullPath {
@@ -123,16 +133,14 @@ impl FullPath {
         let mut view = vec![0.0f32; k + 1];
         let mut f = Footprint::start(0.0);
         for i in 1..=k {
-            let pdf = (!v[i - 1].delta).then_some(v[i].pdf_camera_w);
-            f = f.extend(pdf, v[i].distance_prev, epsilon);
+            f = f.extend(camera_side_pdf(v, i), v[i].distance_prev, epsilon);
             view[i] = f.area(1.0);
         }
         let mut light = vec![0.0f32; k + 1];
         let mut g = Footprint::start(self.light_area);
         light[k] = g.area(self.light_selection);
         for i in (0..k).rev() {
-            let pdf = (!v[i + 1].delta).then_some(v[i].pdf_light_w);
-            g = g.extend(pdf, v[i + 1].distance_prev, epsilon);
+            g = g.extend(light_side_pdf(v, i), v[i + 1].distance_prev, epsilon);
             light[i] = g.area(self.light_selection);
         }
         view.into_iter().zip(light).collect()
@@ -147,7 +155,7 @@ impl FullPath {
         setup: &MergeSetup,
         reuse: &[f64],
     ) -> f64 {
-        self.balance_weight_with(technique, set, setup, reuse, &mut Vec::new())
+        self.balance_weight_with(technique, set, setup, Reuse::PerVertex(reuse), &mut Vec::new())
     }
 
     /// [`FullPath::balance_weight`] with a scratch buffer reused across calls (no allocation
@@ -157,7 +165,7 @@ impl FullPath {
         technique: Technique,
         set: &TechniqueSet,
         setup: &MergeSetup,
-        reuse: &[f64],
+        reuse: Reuse,
         scratch: &mut Vec<f64>,
     ) -> f64 {
         if !self.is_valid(technique, set) {
@@ -165,7 +173,9 @@ impl FullPath {
         }
         let v = &self.vertices[..];
         let k = self.segments();
-        let reuse = &reuse[..=k];
+        if let Reuse::PerVertex(r) = reuse {
+            assert!(r.len() > k, "a reuse factor per vertex");
+        }
         // The technique's own term is picked up in the walk (it is valid, so it is a term).
         let (this_s, this_merge) = match technique {
             Technique::Connection { s } => (s, None),
@@ -174,18 +184,33 @@ impl FullPath {
         // suffix[s] = Π_{i=s}^{k} p←_i for s in 1..=k+1; the prefix Π_{i=1}^{s−1} p→_i is
         // accumulated while walking s upwards. Validity is inlined from `is_valid`: this loop
         // runs for every connection and merge of the general heuristics.
+        // With OVCM, the backward pass also grows the light footprints, kept beside the
+        // suffix products (A_Y at x_i in `light_area[i]`) for the forward pass's Eq. 10.
         scratch.clear();
-        scratch.resize(k + 2, 1.0);
-        let suffix = &mut scratch[..k + 2];
+        scratch.resize(2 * (k + 2), 1.0);
+        let (suffix, light_area) = scratch.split_at_mut(k + 2);
+        let mut g = Footprint::start(self.light_area);
         for s in (1..=k).rev() {
             suffix[s] = suffix[s + 1] * v[s].pdf_light_a;
+            if let Reuse::Ovcm { epsilon, .. } = reuse {
+                if s < k {
+                    g = g.extend(light_side_pdf(v, s), v[s + 1].distance_prev, epsilon);
+                    light_area[s] = g.area(self.light_selection) as f64;
+                }
+            }
         }
+        let mut f = Footprint::start(0.0);
         let mut total = 0.0;
         let mut this = 0.0;
         let mut prefix = 1.0f64;
         for s in 1..=k + 1 {
             if s >= 2 {
                 prefix *= v[s - 1].pdf_camera_a;
+            }
+            if let Reuse::Ovcm { epsilon, .. } = reuse {
+                if s >= 2 && s <= k {
+                    f = f.extend(camera_side_pdf(v, s - 1), v[s - 1].distance_prev, epsilon);
+                }
             }
             let connection = prefix * suffix[s];
             let valid = if s == k + 1 {
@@ -206,7 +231,13 @@ impl FullPath {
             // the connection with s = i + 1 camera vertices, times p←_i and π r².
             let i = s - 1;
             if i >= 1 && i < k && set.merges && !v[i].delta {
-                let term = reuse[i] * connection * v[i].pdf_light_a * setup.merge_area;
+                let n = match reuse {
+                    Reuse::PerVertex(r) => r[i],
+                    Reuse::Ovcm { light_paths, c, .. } => {
+                        reuse_factor(f.area(1.0), light_area[i] as f32, light_paths, c) as f64
+                    }
+                };
+                let term = n * connection * v[i].pdf_light_a * setup.merge_area;
                 total += term;
                 if this_merge == Some(i) {
                     this = term;
@@ -249,14 +280,12 @@ impl FullPath {
         out.resize(k + 1, 1.0);
         let mut f = Footprint::start(0.0);
         for i in 1..=k {
-            let pdf = (!v[i - 1].delta).then_some(v[i].pdf_camera_w);
-            f = f.extend(pdf, v[i].distance_prev, epsilon);
+            f = f.extend(camera_side_pdf(v, i), v[i].distance_prev, epsilon);
             out[i] = f.area(1.0) as f64;
         }
         let mut g = Footprint::start(self.light_area);
         for i in (1..k).rev() {
-            let pdf = (!v[i + 1].delta).then_some(v[i].pdf_light_w);
-            g = g.extend(pdf, v[i + 1].distance_prev, epsilon);
+            g = g.extend(light_side_pdf(v, i), v[i + 1].distance_prev, epsilon);
             out[i] = if v[i].delta {
                 1.0
             } else {
@@ -266,12 +295,24 @@ impl FullPath {
     }
 }
 
+/// The solid-angle density with which x_{i−1} sampled the direction to x_i (the camera side's
+/// footprint step into x_i); `None` after a delta event, which adds no solid angle.
+fn camera_side_pdf(v: &[FullVertex], i: usize) -> Option<f32> {
+    (!v[i - 1].delta).then_some(v[i].pdf_camera_w)
+}
+
+/// The solid-angle density with which x_{i+1} sampled the direction to x_i (the light side's
+/// footprint step into x_i); `None` after a delta event.
+fn light_side_pdf(v: &[FullVertex], i: usize) -> Option<f32> {
+    (!v[i + 1].delta).then_some(v[i].pdf_light_w)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::sampling::Sampler;
 
-    fn random_path(sampler: &mut Sampler, k: usize, deltas: bool) -> FullPath {
+    pub(super) fn random_path(sampler: &mut Sampler, k: usize, deltas: bool) -> FullPath {
         let mut r = || sampler.next_f32() as f64;
         let vertices = (0..=k)
             .map(|i| FullVertex {
@@ -383,6 +424,7 @@ mod tests {
 mod reuse_tests {
     use super::*;
     use crate::sampling::Sampler;
+    use tests::random_path;
 
     #[test]
     fn per_vertex_reuse_keeps_a_partition_of_unity_for_all_heuristics() {
@@ -425,5 +467,32 @@ mod reuse_tests {
                 assert!((sum - 1.0).abs() < 1e-9, "trial {trial}, heuristic {heuristic}: {sum}");
             }
         }
+    }
+
+    #[test]
+    fn fused_ovcm_weights_equal_the_two_pass_ones() {
+        let mut sampler = Sampler::from_seed(23);
+        let setup = MergeSetup { merge_area: 1e-3, light_paths: 4096.0 };
+        let (c, epsilon) = (0.5, 1e-2);
+        let mut reuse = Vec::new();
+        let mut checked = 0;
+        for trial in 0..300 {
+            let k = 2 + trial % 9;
+            let path = random_path(&mut sampler, k, trial % 2 == 1);
+            path.ovcm_reuse(4096.0, c, epsilon, &mut reuse);
+            for t in path.techniques() {
+                let fused = path.balance_weight_with(
+                    t,
+                    &TechniqueSet::VCM,
+                    &setup,
+                    Reuse::Ovcm { light_paths: 4096.0, c, epsilon },
+                    &mut Vec::new(),
+                );
+                let two_pass = path.balance_weight(t, &TechniqueSet::VCM, &setup, &reuse);
+                assert_eq!(fused, two_pass, "trial {trial}, {t:?}");
+                checked += usize::from(fused > 0.0);
+            }
+        }
+        assert!(checked > 1000, "{checked} non-zero weights compared");
     }
 }
