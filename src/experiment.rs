@@ -27,7 +27,7 @@ use crate::film::Film;
 use crate::image_io::{self, Image, ImageMetadata};
 use crate::integrator::{self, Algorithm};
 use crate::memory;
-use crate::render::{self, Budget, Control, RenderSettings, RenderStart};
+use crate::render::{self, Budget, Control, Heuristics, RenderSettings, RenderStart};
 use crate::scene::{bundled, loader, Scene, SceneData};
 
 /// The algorithms run when none are named.
@@ -58,6 +58,8 @@ pub struct Config {
     /// Where references are looked for, as `DIR/SCENE/reference.exr` or `DIR/SCENE.exr`;
     /// default: `reference.exr` in the scene's folder.
     pub reference_dir: Option<PathBuf>,
+    /// The bidirectional algorithms' parameters, the same for every run.
+    pub heuristics: Heuristics,
     /// Memory a run may use instead of what the machine has (`--max-memory`); a run whose
     /// estimate exceeds it is reported "not run".
     pub max_memory: Option<u64>,
@@ -80,6 +82,8 @@ pub struct Report {
     /// `"8 iterations per run"` or `"5 s per run"`.
     pub budget: String,
     pub seed: u64,
+    /// The bidirectional algorithms' parameters of every run.
+    pub heuristics: Heuristics,
     /// Stopped early ([`Config::stop`]): a run has fewer iterations than asked for (or, with a
     /// time budget, less time), the runs after it are not run.
     pub interrupted: bool,
@@ -329,6 +333,7 @@ pub fn run(config: &Config) -> Result<Report, String> {
             Budget::Time(t) => format!("{} s per run", t.as_secs_f64()),
         },
         seed: config.seed,
+        heuristics: config.heuristics,
         interrupted: stopped(config),
         scenes,
     };
@@ -367,6 +372,7 @@ fn run_scene(
         settings.max_depth = max_depth;
         settings.seed = config.seed;
         settings.packet_width = device.preferred_packet_width();
+        config.heuristics.apply(&mut settings);
         let refused = integrator::check(&settings, &scene).err().or_else(|| {
             let needed = memory::estimate(&settings, triangles, false);
             memory::check(&needed, config.max_memory).err()

@@ -9,7 +9,7 @@ use ovcm::image_io::{self, Image, ImageMetadata, SliceMetadata};
 use ovcm::integrator::Algorithm;
 use ovcm::memory;
 use ovcm::merge::{self, IterationRanges};
-use ovcm::render::{self, Budget, Control, RenderSettings, RenderStart};
+use ovcm::render::{self, Budget, Control, Heuristics, RenderSettings, RenderStart};
 use ovcm::scene::{bundled, loader, Scene};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -89,9 +89,8 @@ struct ProfileArgs {
     seed: u64,
     #[arg(long)]
     threads: Option<usize>,
-    /// Light sub-paths per iteration [default: one per pixel].
-    #[arg(long)]
-    light_paths: Option<usize>,
+    #[command(flatten)]
+    heuristics: HeuristicArgs,
     /// Also write the measurements as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -135,6 +134,8 @@ struct ExperimentArgs {
     /// folder's reference.exr].
     #[arg(long, value_name = "DIR")]
     reference_dir: Option<PathBuf>,
+    #[command(flatten)]
+    heuristics: HeuristicArgs,
     /// Memory a run may use (e.g. 8G) instead of what the machine has: runs whose estimate
     /// exceeds it are reported as not run.
     #[arg(long, value_name = "SIZE")]
@@ -193,21 +194,8 @@ struct RenderArgs {
     /// Output EXR (default: renders/SCENE-ALGO.exr); a PNG is written beside it.
     #[arg(short, long)]
     output: Option<PathBuf>,
-    /// Light sub-paths per iteration for bidirectional algorithms (default: one per pixel).
-    #[arg(long)]
-    light_paths: Option<usize>,
-    /// Initial merging radius, relative to the scene's bounding-sphere radius.
-    #[arg(long, default_value_t = 0.003)]
-    radius: f32,
-    /// Radius reduction exponent α in (0, 1]: r_i = r0 (i + 1)^((α − 1)/2).
-    #[arg(long, default_value_t = 0.75)]
-    radius_alpha: f32,
-    /// OVCM: the exponent c added to the footprint ratio's power (Eq. 10; 0 gives Eq. 4).
-    #[arg(long, default_value_t = ovcm::footprint::DEFAULT_EXPONENT)]
-    ovcm_c: f32,
-    /// OVCM: the ϵ of the footprint's solid-angle step (Eq. 5).
-    #[arg(long, default_value_t = ovcm::footprint::DEFAULT_EPSILON)]
-    ovcm_eps: f32,
+    #[command(flatten)]
+    heuristics: HeuristicArgs,
     /// Weigh vcm/bpt with the general full-path evaluator (same weights, linear cost).
     #[arg(long)]
     general_mis: bool,
@@ -215,9 +203,6 @@ struct RenderArgs {
     /// (e.g. `--technique 2,1`: next-event estimation at the first hit), as strategy images.
     #[arg(long, value_parser = parse_technique)]
     technique: Option<(u32, u32)>,
-    /// VCM*: counters in its photon-density grid (4 bytes each), its memory bound.
-    #[arg(long, default_value_t = 1 << 20, value_parser = clap::value_parser!(usize))]
-    density_cells: usize,
     /// Trace each view vertex's connection shadow rays as Embree packets (the same image).
     #[arg(long)]
     connection_packets: bool,
@@ -238,6 +223,61 @@ struct RenderArgs {
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
+}
+
+/// The bidirectional algorithms' parameters, shared by `render`, `experiment` and `profile`.
+#[derive(Args)]
+struct HeuristicArgs {
+    /// Light sub-paths per iteration for bidirectional algorithms (default: one per pixel).
+    #[arg(long)]
+    light_paths: Option<usize>,
+    /// Initial merging radius, relative to the scene's bounding-sphere radius.
+    #[arg(long, default_value_t = 0.003)]
+    radius: f32,
+    /// Radius reduction exponent α in (0, 1]: r_i = r0 (i + 1)^((α − 1)/2).
+    #[arg(long, default_value_t = 0.75)]
+    radius_alpha: f32,
+    /// OVCM: the exponent c added to the footprint ratio's power (Eq. 10; 0 gives Eq. 4).
+    #[arg(long, default_value_t = ovcm::footprint::DEFAULT_EXPONENT)]
+    ovcm_c: f32,
+    /// OVCM: the ϵ of the footprint's solid-angle step (Eq. 5).
+    #[arg(long, default_value_t = ovcm::footprint::DEFAULT_EPSILON)]
+    ovcm_eps: f32,
+    /// VCM*: counters in its photon-density grid (4 bytes each), its memory bound.
+    #[arg(long, default_value_t = 1 << 20, value_parser = clap::value_parser!(usize))]
+    density_cells: usize,
+}
+
+impl HeuristicArgs {
+    /// The parameters, checked.
+    fn heuristics(&self) -> Result<Heuristics, String> {
+        if self.light_paths == Some(0) {
+            return Err("--light-paths must be at least 1".into());
+        }
+        if !(self.radius.is_finite() && self.radius > 0.0) {
+            return Err(format!("--radius {} is impossible: give a positive number", self.radius));
+        }
+        if !(self.ovcm_c.is_finite() && self.ovcm_c >= 0.0) {
+            return Err(format!("--ovcm-c {} must be a finite number ≥ 0", self.ovcm_c));
+        }
+        if !(self.ovcm_eps.is_finite() && self.ovcm_eps > 0.0) {
+            return Err(format!("--ovcm-eps {} must be a positive number", self.ovcm_eps));
+        }
+        if !(self.radius_alpha > 0.0 && self.radius_alpha <= 1.0) {
+            return Err(format!("--radius-alpha {} must lie in (0, 1]", self.radius_alpha));
+        }
+        if self.density_cells == 0 {
+            return Err("--density-cells must be at least 1".into());
+        }
+        Ok(Heuristics {
+            light_paths: self.light_paths,
+            radius: self.radius,
+            radius_alpha: self.radius_alpha,
+            ovcm_c: self.ovcm_c,
+            ovcm_epsilon: self.ovcm_eps,
+            density_cells: self.density_cells,
+        })
+    }
 }
 
 type CliResult = Result<(), String>;
@@ -311,21 +351,7 @@ fn validate(args: &RenderArgs) -> Result<Budget, String> {
     if args.threads == Some(0) {
         return Err("--threads must be at least 1".into());
     }
-    if args.light_paths == Some(0) {
-        return Err("--light-paths must be at least 1".into());
-    }
-    if !(args.radius.is_finite() && args.radius > 0.0) {
-        return Err(format!("--radius {} is impossible: give a positive number", args.radius));
-    }
-    if !(args.ovcm_c.is_finite() && args.ovcm_c >= 0.0) {
-        return Err(format!("--ovcm-c {} must be a finite number ≥ 0", args.ovcm_c));
-    }
-    if !(args.ovcm_eps.is_finite() && args.ovcm_eps > 0.0) {
-        return Err(format!("--ovcm-eps {} must be a positive number", args.ovcm_eps));
-    }
-    if !(args.radius_alpha > 0.0 && args.radius_alpha <= 1.0) {
-        return Err(format!("--radius-alpha {} must lie in (0, 1]", args.radius_alpha));
-    }
+    args.heuristics.heuristics()?;
     if !args.exposure.is_finite() {
         return Err("--exposure must be a finite number".into());
     }
@@ -366,24 +392,14 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     }
 
     let device = Device::new().map_err(|e| e.to_string())?;
-    let settings = RenderSettings {
-        algorithm: args.algo,
-        budget,
-        width,
-        height,
-        max_depth: args.max_depth.unwrap_or(data.max_depth),
-        seed: args.seed,
-        packet_width: device.preferred_packet_width(),
-        light_paths: args.light_paths,
-        radius: args.radius,
-        radius_alpha: args.radius_alpha,
-        ovcm_c: args.ovcm_c,
-        ovcm_epsilon: args.ovcm_eps,
-        general_mis: args.general_mis,
-        technique: args.technique,
-        density_cells: args.density_cells,
-        connection_packets: args.connection_packets,
-    };
+    let mut settings = RenderSettings::new(args.algo, width, height, budget);
+    settings.max_depth = args.max_depth.unwrap_or(data.max_depth);
+    settings.seed = args.seed;
+    settings.packet_width = device.preferred_packet_width();
+    settings.general_mis = args.general_mis;
+    settings.technique = args.technique;
+    settings.connection_packets = args.connection_packets;
+    args.heuristics.heuristics()?.apply(&mut settings);
     let triangles: usize = data.meshes.iter().map(|m| m.triangles.len()).sum();
     let needed = memory::estimate(&settings, triangles, keep_sums);
     memory::check(&needed, max_memory)
@@ -664,6 +680,7 @@ fn run_experiment(args: ExperimentArgs) -> Result<Finished, String> {
         out: args.out,
         json: args.json,
         reference_dir: args.reference_dir,
+        heuristics: args.heuristics.heuristics()?,
         max_memory: args
             .max_memory
             .as_deref()
@@ -740,10 +757,7 @@ fn run_profile(args: ProfileArgs) -> CliResult {
     settings.max_depth = data.max_depth;
     settings.seed = args.seed;
     settings.packet_width = device.preferred_packet_width();
-    if args.light_paths == Some(0) {
-        return Err("--light-paths 0 is impossible: give at least 1".into());
-    }
-    settings.light_paths = args.light_paths;
+    args.heuristics.heuristics()?.apply(&mut settings);
     let triangles = data.meshes.iter().map(|m| m.triangles.len()).sum();
     memory::check(&memory::estimate(&settings, triangles, false), None)?;
     let scene = Scene::new(&device, data).map_err(|e| e.to_string())?;

@@ -159,6 +159,44 @@ impl RenderSettings {
     }
 }
 
+/// The bidirectional algorithms' parameters a user tunes (the fields of [`RenderSettings`] of
+/// the same names), kept together so that `render`, `experiment` and `profile` take the same.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Heuristics {
+    pub light_paths: Option<usize>,
+    pub radius: f32,
+    pub radius_alpha: f32,
+    pub ovcm_c: f32,
+    pub ovcm_epsilon: f32,
+    pub density_cells: usize,
+}
+
+impl Default for Heuristics {
+    /// Those of [`RenderSettings::new`].
+    fn default() -> Heuristics {
+        let s = RenderSettings::new(Algorithm::Vcm, 1, 1, Budget::Samples(1));
+        Heuristics {
+            light_paths: s.light_paths,
+            radius: s.radius,
+            radius_alpha: s.radius_alpha,
+            ovcm_c: s.ovcm_c,
+            ovcm_epsilon: s.ovcm_epsilon,
+            density_cells: s.density_cells,
+        }
+    }
+}
+
+impl Heuristics {
+    pub fn apply(&self, settings: &mut RenderSettings) {
+        settings.light_paths = self.light_paths;
+        settings.radius = self.radius;
+        settings.radius_alpha = self.radius_alpha;
+        settings.ovcm_c = self.ovcm_c;
+        settings.ovcm_epsilon = self.ovcm_epsilon;
+        settings.density_cells = self.density_cells;
+    }
+}
+
 /// Progress after each iteration, for a progress bar.
 #[derive(Debug, Clone, Copy)]
 pub struct Progress {

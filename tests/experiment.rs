@@ -359,3 +359,26 @@ fn sigint_stops_the_current_run_writes_the_reports_and_exits_130() {
     assert!(md.contains(&format!("| pt | {done} (interrupted) |")), "{md}");
     assert!(md.contains("| vcm | not run: interrupted |"), "{md}");
 }
+
+#[test]
+fn heuristic_parameters_reach_the_runs() {
+    // The same OVCM run with c = 0 (Eq. 4) and the default c = 0.5: different weights, hence
+    // different images and s̄; both recorded in the JSON.
+    let dir = tempfile::tempdir().unwrap();
+    let run = |c: &str, name: &str| {
+        let args = ["experiment", "cornell-box", "--algos", "ovcm", "--iterations", "2"];
+        let more = ["--width", "16", "--height", "16", "--ovcm-c", c, "--out", name, "-q"];
+        let file = format!("{name}.json");
+        let o = ovcm(&[&args[..], &more[..], &["--json", &file]].concat(), dir.path());
+        assert!(o.status.success(), "{}", stderr(&o));
+        json(&dir.path().join(&file))
+    };
+    let (a, b) = (run("0", "a"), run("0.5", "b"));
+    assert_eq!(a["heuristics"]["ovcm_c"], 0.0);
+    assert_eq!(b["heuristics"]["ovcm_c"], 0.5);
+    let s = |r: &serde_json::Value| r["scenes"][0]["runs"][0]["mean_pixel_std"].as_f64().unwrap();
+    assert_ne!(s(&a), s(&b), "--ovcm-c should change the weights");
+    let bad = ovcm(&["experiment", "cornell-box", "--radius=-1", "-q"], dir.path());
+    assert!(!bad.status.success());
+    assert!(stderr(&bad).contains("--radius"), "{}", stderr(&bad));
+}
