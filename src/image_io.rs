@@ -324,26 +324,7 @@ pub fn write_exr(
     image: &Image,
     meta: &ImageMetadata,
 ) -> Result<(), ImageError> {
-    use exr::prelude::{Encoding, Layer, SpecificChannels, Vec2, WritableImage};
-
-    let path = path.as_ref();
-    check_image(path, image)?;
-    let width = image.width as usize;
-    let pixels = &image.pixels;
-    let channels = SpecificChannels::rgb(|pos: Vec2<usize>| {
-        let p = pixels[pos.y() * width + pos.x()];
-        (p.x, p.y, p.z)
-    });
-    let attributes = layer_attributes(meta);
-    let layer =
-        Layer::new((width, image.height as usize), attributes, Encoding::SMALL_LOSSLESS, channels);
-    let exr_image = exr::prelude::Image::from_layer(layer);
-    write_atomically(path, |w| {
-        exr_image
-            .write()
-            .to_buffered(w)
-            .map_err(|e| ImageError::Exr { path: path.to_path_buf(), source: e })
-    })
+    write_exr_with_channels(path, image, meta, &[])
 }
 
 /// A named single-channel layer beside an image's RGB (`LAYER.CHANNEL`, e.g. `reuse.Y`).
@@ -361,17 +342,11 @@ pub fn write_exr_with_channels(
     meta: &ImageMetadata,
     extra: &[ExtraChannel],
 ) -> Result<(), ImageError> {
-    use exr::prelude::{
-        AnyChannel, AnyChannels, Encoding, FlatSamples, Layer, SmallVec, WritableImage,
-    };
+    use exr::prelude::{AnyChannel, FlatSamples};
 
     let path = path.as_ref();
     check_image(path, image)?;
-    let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = SmallVec::new();
-    for (c, name) in sum_channels::RGB.iter().enumerate() {
-        let values = image.pixels.iter().map(|p| p[c]).collect();
-        channels.push(AnyChannel::new(*name, FlatSamples::F32(values)));
-    }
+    let mut channels = rgb_channels(image);
     for channel in extra {
         if channel.values.len() != image.pixels.len() {
             return Err(ImageError::InvalidChannel {
@@ -387,9 +362,35 @@ pub fn write_exr_with_channels(
         let values = FlatSamples::F32(channel.values.clone());
         channels.push(AnyChannel::new(channel.name.as_str(), values));
     }
+    write_layer(path, image, layer_attributes(meta), channels)
+}
+
+type Channels = exr::prelude::SmallVec<[exr::prelude::AnyChannel<exr::prelude::FlatSamples>; 4]>;
+
+/// The image's R, G, B as float32 channels.
+fn rgb_channels(image: &Image) -> Channels {
+    use exr::prelude::{AnyChannel, FlatSamples};
+    sum_channels::RGB
+        .iter()
+        .enumerate()
+        .map(|(c, name)| {
+            let values = image.pixels.iter().map(|p| p[c]).collect();
+            AnyChannel::new(*name, FlatSamples::F32(values))
+        })
+        .collect()
+}
+
+/// Writes one layer of `channels` (ZIP, lossless) with `attributes`, atomically.
+fn write_layer(
+    path: &Path,
+    image: &Image,
+    attributes: exr::prelude::LayerAttributes,
+    channels: Channels,
+) -> Result<(), ImageError> {
+    use exr::prelude::{AnyChannels, Encoding, Layer, WritableImage};
     let layer = Layer::new(
         (image.width as usize, image.height as usize),
-        layer_attributes(meta),
+        attributes,
         Encoding::SMALL_LOSSLESS,
         AnyChannels::sort(channels),
     );
@@ -439,9 +440,7 @@ pub fn write_exr_with_sums(
     film: &Film,
     slice: &SliceMetadata,
 ) -> Result<(), ImageError> {
-    use exr::prelude::{
-        AnyChannel, AnyChannels, Encoding, FlatSamples, Layer, SmallVec, WritableImage,
-    };
+    use exr::prelude::{AnyChannel, FlatSamples};
 
     let path = path.as_ref();
     check_image(path, image)?;
@@ -463,11 +462,7 @@ pub fn write_exr_with_sums(
         path: path.to_path_buf(),
         problem: "a pixel count exceeds u32".to_owned(),
     })?;
-    let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = SmallVec::new();
-    for (c, name) in sum_channels::RGB.iter().enumerate() {
-        let values = image.pixels.iter().map(|p| p[c]).collect();
-        channels.push(AnyChannel::new(*name, FlatSamples::F32(values)));
-    }
+    let mut channels = rgb_channels(image);
     let layers = [film.sums(), film.splat_sums(), film.sums_of_squares()];
     for (layer, data) in sum_channels::LAYERS.iter().zip(layers) {
         for (c, name) in sum_channels::RGB.iter().enumerate() {
@@ -486,19 +481,7 @@ pub fn write_exr_with_sums(
     other.insert(text(attr::SCENE_HASH), AttributeValue::Text(text(&slice.scene_hash)));
     other.insert(text(attr::SETTINGS), AttributeValue::Text(text(&slice.settings)));
     other.insert(text(attr::NONFINITE), AttributeValue::Text(text(&slice.nonfinite.to_string())));
-    let layer = Layer::new(
-        (image.width as usize, image.height as usize),
-        attributes,
-        Encoding::SMALL_LOSSLESS,
-        AnyChannels::sort(channels),
-    );
-    let exr_image = exr::prelude::Image::from_layer(layer);
-    write_atomically(path, |w| {
-        exr_image
-            .write()
-            .to_buffered(w)
-            .map_err(|e| ImageError::Exr { path: path.to_path_buf(), source: e })
-    })
+    write_layer(path, image, attributes, channels)
 }
 
 /// Reads an EXR written by [`write_exr_with_sums`]: the film its sum layers hold, its render
