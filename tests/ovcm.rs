@@ -26,9 +26,15 @@ fn max_relative_difference(a: &[Rgb], b: &[Rgb]) -> f32 {
 
 #[test]
 fn general_evaluator_reproduces_the_fast_weights_image() {
+    assert_general_reproduces_fast(|| glass_box(true), 31);
+}
+
+/// VCM and BPT images with the general evaluator (n_i = nΦ) and with the constant-cost
+/// weights, same seed: the same up to float rounding.
+fn assert_general_reproduces_fast(scene: impl Fn() -> SceneData, seed: u64) {
     for algorithm in [Algorithm::Vcm, Algorithm::Bpt] {
-        let fast = render_tuned(glass_box(true), algorithm, 4, 8, 31, 2, |s| s.radius = 0.02);
-        let general = render_tuned(glass_box(true), algorithm, 4, 8, 31, 2, |s| {
+        let fast = render_tuned(scene(), algorithm, 4, 8, seed, 2, |s| s.radius = 0.02);
+        let general = render_tuned(scene(), algorithm, 4, 8, seed, 2, |s| {
             s.radius = 0.02;
             s.general_mis = true;
         });
@@ -98,15 +104,5 @@ fn general_evaluator_reproduces_the_fast_weights_under_distant_lights() {
         });
         data
     };
-    for algorithm in [Algorithm::Vcm, Algorithm::Bpt] {
-        let fast = render_tuned(with_distant(), algorithm, 4, 8, 37, 2, |s| s.radius = 0.02);
-        let general = render_tuned(with_distant(), algorithm, 4, 8, 37, 2, |s| {
-            s.radius = 0.02;
-            s.general_mis = true;
-        });
-        let (a, b) = (general.film.mean(), fast.film.mean());
-        assert!(b.iter().any(|c| c.max_element() > 0.01), "the image should not be black");
-        let diff = max_relative_difference(&a, &b);
-        assert!(diff < 1e-3, "{algorithm}: general and fast weights differ by {diff}");
-    }
+    assert_general_reproduces_fast(with_distant, 37);
 }

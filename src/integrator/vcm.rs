@@ -1567,9 +1567,12 @@ impl GeneralPath {
             Weighting::Ovcm { c, epsilon } => {
                 Reuse::Ovcm { light_paths: pass.k.light_path_count, c, epsilon }
             }
-            _ => {
+            Weighting::VcmStar { .. } => {
                 self.reuse_factors(pass);
                 Reuse::PerVertex(&self.reuse)
+            }
+            Weighting::Fast | Weighting::GeneralVcm => {
+                Reuse::Uniform(f64::from(pass.k.light_path_count))
             }
         };
         let set = &pass.engine.techniques;

@@ -77,6 +77,8 @@ pub struct MergeSetup {
 /// How often a merge at each vertex counts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Reuse<'a> {
+    /// Every merge counts the same (plain VCM: nΦ).
+    Uniform(f64),
     /// `n_i` given per vertex (indexed like the path's vertices).
     PerVertex(&'a [f64]),
     /// OVCM's Eq. 10 from the path's own footprints, computed inside the weight's walk (the
@@ -232,6 +234,7 @@ impl FullPath {
             let i = s - 1;
             if i >= 1 && i < k && set.merges && !v[i].delta {
                 let n = match reuse {
+                    Reuse::Uniform(n) => n,
                     Reuse::PerVertex(r) => r[i],
                     Reuse::Ovcm { light_paths, c, .. } => {
                         reuse_factor(f.area(1.0), light_area[i] as f32, light_paths, c) as f64
