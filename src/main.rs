@@ -85,10 +85,8 @@ struct ProfileArgs {
     width: Option<u32>,
     #[arg(long)]
     height: Option<u32>,
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    run: RunArgs,
     #[command(flatten)]
     heuristics: HeuristicArgs,
     /// Also write the measurements as JSON to this file.
@@ -116,14 +114,8 @@ struct ExperimentArgs {
     width: Option<u32>,
     #[arg(long)]
     height: Option<u32>,
-    /// Longest path in segments (default: the scene's).
-    #[arg(long)]
-    max_depth: Option<u32>,
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    run: RunArgs,
     /// Output folder (created if missing).
     #[arg(long, default_value = "experiment")]
     out: PathBuf,
@@ -183,14 +175,8 @@ struct RenderArgs {
     width: Option<u32>,
     #[arg(long)]
     height: Option<u32>,
-    /// Longest path in segments (default: the scene's).
-    #[arg(long)]
-    max_depth: Option<u32>,
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    run: RunArgs,
     /// Output EXR (default: renders/SCENE-ALGO.exr); a PNG is written beside it.
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -223,6 +209,31 @@ struct RenderArgs {
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
+}
+
+/// Path length, seed and threads, shared by `render`, `experiment` and `profile`.
+#[derive(Args)]
+struct RunArgs {
+    /// Longest path in segments (default: the scene's).
+    #[arg(long)]
+    max_depth: Option<u32>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+impl RunArgs {
+    fn check(&self) -> CliResult {
+        if self.max_depth == Some(0) {
+            return Err("--max-depth must be at least 1".into());
+        }
+        if self.threads == Some(0) {
+            return Err("--threads must be at least 1".into());
+        }
+        Ok(())
+    }
 }
 
 /// The bidirectional algorithms' parameters, shared by `render`, `experiment` and `profile`.
@@ -345,12 +356,7 @@ fn install_interrupt_handler(what: &'static str) -> CliResult {
 
 fn validate(args: &RenderArgs) -> Result<Budget, String> {
     let budget = Budget::from_args(args.spp, args.time, "--spp", 16)?;
-    if args.max_depth == Some(0) {
-        return Err("--max-depth must be at least 1".into());
-    }
-    if args.threads == Some(0) {
-        return Err("--threads must be at least 1".into());
-    }
+    args.run.check()?;
     args.heuristics.heuristics()?;
     if !args.exposure.is_finite() {
         return Err("--exposure must be a finite number".into());
@@ -393,8 +399,8 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
 
     let device = Device::new().map_err(|e| e.to_string())?;
     let mut settings = RenderSettings::new(args.algo, width, height, budget);
-    settings.max_depth = args.max_depth.unwrap_or(data.max_depth);
-    settings.seed = args.seed;
+    settings.max_depth = args.run.max_depth.unwrap_or(data.max_depth);
+    settings.seed = args.run.seed;
     settings.packet_width = device.preferred_packet_width();
     settings.general_mis = args.general_mis;
     settings.technique = args.technique;
@@ -440,7 +446,7 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
             scene_path.display()
         );
     }
-    let (pool, threads) = render::thread_pool(args.threads)?;
+    let (pool, threads) = render::thread_pool(args.run.threads)?;
     if STOP.load(Ordering::SeqCst) && resumed_iterations == 0 {
         eprintln!("interrupted before the first iteration: nothing written");
         return Ok(Finished::Interrupted);
@@ -488,7 +494,7 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
         scene: scene.name.clone(),
         algorithm: args.algo.to_string(),
         spp: result.iterations as u64,
-        seed: args.seed,
+        seed: args.run.seed,
         seconds: result.seconds,
     };
     let iterations =
@@ -558,7 +564,7 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
             "seconds": result.seconds,
             "width": width,
             "height": height,
-            "seed": args.seed,
+            "seed": args.run.seed,
             "max_depth": settings.max_depth,
             "threads": threads,
             "rays": result.rays,
@@ -667,6 +673,7 @@ fn run_merge(parts: &[PathBuf], output: &Path, exposure: f32) -> CliResult {
 }
 
 fn run_experiment(args: ExperimentArgs) -> Result<Finished, String> {
+    args.run.check()?;
     install_interrupt_handler("the finished runs' images and the reports")?;
     let config = ovcm::experiment::Config {
         scenes: args.scenes,
@@ -674,9 +681,9 @@ fn run_experiment(args: ExperimentArgs) -> Result<Finished, String> {
         budget: Budget::from_args(args.iterations, args.time, "--iterations", 16)?,
         width: args.width,
         height: args.height,
-        max_depth: args.max_depth,
-        seed: args.seed,
-        threads: args.threads,
+        max_depth: args.run.max_depth,
+        seed: args.run.seed,
+        threads: args.run.threads,
         out: args.out,
         json: args.json,
         reference_dir: args.reference_dir,
@@ -746,6 +753,7 @@ fn run_compare(a: &Path, b: &Path, json: bool) -> CliResult {
 }
 
 fn run_profile(args: ProfileArgs) -> CliResult {
+    args.run.check()?;
     if args.spp == 0 {
         return Err("--spp 0 is impossible: give at least 1".into());
     }
@@ -754,8 +762,8 @@ fn run_profile(args: ProfileArgs) -> CliResult {
     let (width, height) = render::resolution(args.width, args.height, data.test_resolution)?;
     let device = Device::new().map_err(|e| e.to_string())?;
     let mut settings = RenderSettings::new(args.algo, width, height, Budget::Samples(args.spp));
-    settings.max_depth = data.max_depth;
-    settings.seed = args.seed;
+    settings.max_depth = args.run.max_depth.unwrap_or(data.max_depth);
+    settings.seed = args.run.seed;
     settings.packet_width = device.preferred_packet_width();
     args.heuristics.heuristics()?.apply(&mut settings);
     let triangles = data.meshes.iter().map(|m| m.triangles.len()).sum();
@@ -765,7 +773,7 @@ fn run_profile(args: ProfileArgs) -> CliResult {
     if let Some(json) = &args.json {
         image_io::check_writable(json).map_err(|e| e.to_string())?;
     }
-    let (pool, threads) = render::thread_pool(args.threads)?;
+    let (pool, threads) = render::thread_pool(args.run.threads)?;
     let report = pool.install(|| ovcm::profile::run(&scene, &settings, threads));
     say!("{}", report.to_text());
     if let Some(json) = &args.json {
