@@ -673,7 +673,6 @@ fn run_merge(parts: &[PathBuf], output: &Path, exposure: f32) -> CliResult {
 }
 
 fn run_experiment(args: ExperimentArgs) -> Result<Finished, String> {
-    args.run.check()?;
     install_interrupt_handler("the finished runs' images and the reports")?;
     let config = ovcm::experiment::Config {
         scenes: args.scenes,
