@@ -74,7 +74,7 @@ fn prepare(device: &Device, scene: &Scene, pool: &rayon::ThreadPool) -> Vec<Prep
         .iter()
         .map(|&(name, algorithm, general)| {
             let settings = settings(device, scene, algorithm, general);
-            integrator::check(&settings, scene).unwrap_or_else(|e| {
+            integrator::check(&settings).unwrap_or_else(|e| {
                 panic!("{}: {algorithm} would fall back to vcm: {e}", scene.name)
             });
             let integrator = integrator::build(&settings, scene);

@@ -142,7 +142,7 @@ fn connection_rays(scene: &Scene, size: u32) -> Vec<Ray> {
             if side(nv, v.wo) != side(nv, dir) || side(nl, l.wo) != side(nl, -dir) {
                 continue;
             }
-            rays.push(v.hit.spawn_shadow(dir, distance));
+            rays.push(v.hit.shadow_ray_to(l.hit.point, Some(nl)));
         }
     }
     rays

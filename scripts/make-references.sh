@@ -1,10 +1,11 @@
 #!/bin/sh
 # Renders the committed reference images of the scene suite: scenes/NAME/reference.exr (and the
-# tonemapped reference.png beside it), 128 x 128, for cornell-box, veach-bidir, pool and glossy.
+# tonemapped reference.png beside it), 128 x 128, for cornell-box, cornell-blocks, veach-bidir,
+# pool and glossy.
 # Later tests and experiments measure error against them (`ovcm compare IMAGE.exr
 # scenes/NAME/reference.exr`). big-mesh has no reference: it is for traversal profiling.
 #
-# Usage: scripts/make-references.sh [NAME ...]     (default: all four)
+# Usage: scripts/make-references.sh [NAME ...]     (default: all five)
 #        OVCM=path/to/ovcm scripts/make-references.sh   (use a given binary instead of building)
 #
 # Each reference takes 1.5-2.5 minutes on 2 cores; the times below were measured with
@@ -47,6 +48,11 @@ make_reference() {
         # surfaces); 8192 spp: 266 s on 1 thread.
         render cornell-box --algo pt --spp 8192 --max-depth 10
         ;;
+    cornell-blocks)
+        # Path tracing: the classic box is diffuse throughout, so next-event estimation and
+        # BSDF sampling cover every path; 8192 spp: about 150 s on 2 threads.
+        render cornell-blocks --algo pt --spp 8192 --max-depth 10
+        ;;
     glossy)
         # Path tracing: the GGX lobes are importance-sampled and MIS-combined with the small
         # area light; 8192 spp: 159 s on 1 thread.
@@ -70,14 +76,14 @@ make_reference() {
         render pool --algo vcm --spp 3072 --max-depth 12 --radius 0.003 --radius-alpha 0.75
         ;;
     *)
-        echo "no reference is made for '$1' (known: cornell-box glossy veach-bidir pool)" >&2
+        echo "no reference is made for '$1' (known: cornell-box cornell-blocks glossy veach-bidir pool)" >&2
         exit 2
         ;;
     esac
 }
 
 if [ $# -eq 0 ]; then
-    set -- cornell-box glossy veach-bidir pool
+    set -- cornell-box cornell-blocks glossy veach-bidir pool
 fi
 for name in "$@"; do
     make_reference "$name"

@@ -373,7 +373,7 @@ fn run_scene(
         settings.seed = config.seed;
         settings.packet_width = device.preferred_packet_width();
         config.heuristics.apply(&mut settings);
-        let refused = integrator::check(&settings, &scene).err().or_else(|| {
+        let refused = integrator::check(&settings).err().or_else(|| {
             let needed = memory::estimate(&settings, triangles, false);
             memory::check(&needed, config.max_memory).err()
         });

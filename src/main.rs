@@ -189,6 +189,10 @@ struct RenderArgs {
     /// (e.g. `--technique 2,1`: next-event estimation at the first hit), as strategy images.
     #[arg(long, value_parser = parse_technique)]
     technique: Option<(u32, u32)>,
+    /// Only the contributions of paths with exactly K segments (any algorithm; with
+    /// --technique, that technique's paths of that length): one bounce count at a time.
+    #[arg(long, value_name = "K")]
+    path_length: Option<u32>,
     /// Trace each view vertex's connection shadow rays as Embree packets (the same image).
     #[arg(long)]
     connection_packets: bool,
@@ -404,8 +408,10 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     settings.packet_width = device.preferred_packet_width();
     settings.general_mis = args.general_mis;
     settings.technique = args.technique;
+    settings.path_length = args.path_length;
     settings.connection_packets = args.connection_packets;
     args.heuristics.heuristics()?.apply(&mut settings);
+    ovcm::integrator::check(&settings)?;
     let triangles: usize = data.meshes.iter().map(|m| m.triangles.len()).sum();
     let needed = memory::estimate(&settings, triangles, keep_sums);
     memory::check(&needed, max_memory)
@@ -439,7 +445,6 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     let resumed_iterations = start.film.as_ref().map_or(0, |f| f.iterations());
 
     let scene = Scene::new(&device, data).map_err(|e| e.to_string())?;
-    ovcm::integrator::check(&settings, &scene)?;
     if scene.lights.is_empty() {
         eprintln!(
             "warning: nothing in {} emits light; the image will be black",
@@ -768,7 +773,7 @@ fn run_profile(args: ProfileArgs) -> CliResult {
     let triangles = data.meshes.iter().map(|m| m.triangles.len()).sum();
     memory::check(&memory::estimate(&settings, triangles, false), None)?;
     let scene = Scene::new(&device, data).map_err(|e| e.to_string())?;
-    ovcm::integrator::check(&settings, &scene)?;
+    ovcm::integrator::check(&settings)?;
     if let Some(json) = &args.json {
         image_io::check_writable(json).map_err(|e| e.to_string())?;
     }

@@ -129,6 +129,9 @@ pub struct RenderSettings {
     pub general_mis: bool,
     /// Keep only the connection technique with (s view, t light) vertices.
     pub technique: Option<(u32, u32)>,
+    /// Keep only paths of exactly this many segments (every algorithm): images of one path
+    /// length, which path tracing and the bidirectional family must agree on.
+    pub path_length: Option<u32>,
     /// VCM*: counters in the photon-density grid (4 bytes each): its memory bound.
     pub density_cells: usize,
     /// Trace connection shadow rays as Embree packets (the same image).
@@ -153,6 +156,7 @@ impl RenderSettings {
             ovcm_epsilon: crate::footprint::DEFAULT_EPSILON,
             general_mis: false,
             technique: None,
+            path_length: None,
             density_cells: 1 << 20,
             connection_packets: false,
         }

@@ -125,6 +125,10 @@ fn impossible_parameters_are_refused() {
     fails_with(&ovcm(&["render", "--spp", "0"], dir.path()), &["--spp"]);
     fails_with(&ovcm(&["render", "--time=-3"], dir.path()), &["--time"]);
     fails_with(&ovcm(&["render", "--radius-alpha", "1.5"], dir.path()), &["--radius-alpha"]);
+    for length in ["0", "11"] {
+        let args = ["render", "--path-length", length, "--max-depth", "10"];
+        fails_with(&ovcm(&args, dir.path()), &["--path-length", "--max-depth (10)"]);
+    }
     fails_with(&ovcm(&["render", "no-such-scene"], dir.path()), &["no-such-scene", "cornell-box"]);
     let scene = write_scene(dir.path(), "");
     let zero = std::fs::read_to_string(&scene).unwrap().replace("[16, 16]", "[0, 16]");

@@ -13,8 +13,10 @@ use std::path::Path;
 use std::process::Command;
 
 /// The scenes of the suite (issue 3); the reference images exist for all but `big-mesh`.
-const SUITE: [&str; 5] = ["cornell-box", "veach-bidir", "pool", "glossy", "big-mesh"];
-const WITH_REFERENCE: [&str; 4] = ["cornell-box", "veach-bidir", "pool", "glossy"];
+const SUITE: [&str; 6] =
+    ["cornell-box", "cornell-blocks", "veach-bidir", "pool", "glossy", "big-mesh"];
+const WITH_REFERENCE: [&str; 5] =
+    ["cornell-box", "cornell-blocks", "veach-bidir", "pool", "glossy"];
 
 /// Generated meshes are loaded this small in the render tests.
 const SMALL: LoadOptions = LoadOptions { generated_triangles: Some(20_000) };

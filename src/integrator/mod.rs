@@ -81,13 +81,21 @@ pub struct MergeProbe {
 }
 
 /// Whether `settings` can render `scene`; the message says why not.
-pub fn check(settings: &RenderSettings, _scene: &Scene) -> Result<(), String> {
+pub fn check(settings: &RenderSettings) -> Result<(), String> {
     if settings.technique.is_some() && matches!(settings.algorithm, Algorithm::Pt | Algorithm::Ppm)
     {
         return Err(format!(
             "--technique needs a bidirectional algorithm, not {}",
             settings.algorithm
         ));
+    }
+    if let Some(length) = settings.path_length {
+        if length == 0 || length > settings.max_depth {
+            return Err(format!(
+                "--path-length {length} is impossible: paths have 1 to --max-depth ({}) segments",
+                settings.max_depth
+            ));
+        }
     }
     Ok(())
 }
@@ -96,7 +104,12 @@ pub fn check(settings: &RenderSettings, _scene: &Scene) -> Result<(), String> {
 /// falls back to the constant-cost VCM weights.
 pub fn build(settings: &RenderSettings, scene: &Scene) -> Box<dyn Integrator> {
     let mode = match settings.algorithm {
-        Algorithm::Pt => return Box::new(pt::PathTracer { max_depth: settings.max_depth }),
+        Algorithm::Pt => {
+            return Box::new(pt::PathTracer {
+                max_depth: settings.max_depth,
+                path_length: settings.path_length,
+            })
+        }
         Algorithm::Lt => vcm::Mode::LightTracing,
         Algorithm::Bpt => vcm::Mode::Bpt,
         Algorithm::Ppm => vcm::Mode::Ppm,
@@ -111,7 +124,7 @@ pub fn build(settings: &RenderSettings, scene: &Scene) -> Box<dyn Integrator> {
         Algorithm::Vcm | Algorithm::Bpt if settings.general_mis => vcm::Weighting::GeneralVcm,
         _ => vcm::Weighting::Fast,
     };
-    let weighting = if check(settings, scene).is_ok() { weighting } else { vcm::Weighting::Fast };
+    let weighting = if check(settings).is_ok() { weighting } else { vcm::Weighting::Fast };
     let vcm_settings = vcm::VcmSettings {
         mode,
         weighting,
@@ -120,6 +133,7 @@ pub fn build(settings: &RenderSettings, scene: &Scene) -> Box<dyn Integrator> {
         radius_factor: settings.radius,
         radius_alpha: settings.radius_alpha,
         technique: settings.technique,
+        path_length: settings.path_length,
         connection_packets: settings.connection_packets,
     };
     Box::new(vcm::Vcm::new(vcm_settings, scene))

@@ -18,6 +18,8 @@ const ROULETTE_START: u32 = 3;
 pub struct PathTracer {
     /// Longest path, in segments (1 = only emitters seen directly).
     pub max_depth: u32,
+    /// Keep only paths of exactly this many segments (`--path-length`); `None`: all.
+    pub path_length: Option<u32>,
 }
 
 /// Balance heuristic for two techniques with one sample each (Eq. 1 with n = 1).
@@ -63,6 +65,11 @@ impl IterationPass for PtPass<'_> {
 }
 
 impl PathTracer {
+    /// Whether paths of `length` segments contribute.
+    fn keeps(&self, length: u32) -> bool {
+        self.path_length.is_none_or(|only| only == length)
+    }
+
     /// The radiance arriving along `ray` (unit direction), whose closest hit `first` has been
     /// found already (by a packet query).
     pub fn radiance(
@@ -87,7 +94,9 @@ impl PathTracer {
                     let light_pdf = scene.lights.selection_pmf(index) * env.pdf_incident_w();
                     let weight =
                         if previous_delta { 1.0 } else { balance(previous_pdf_w, light_pdf) };
-                    radiance += throughput * env.radiance * weight;
+                    if self.keeps(depth) {
+                        radiance += throughput * env.radiance * weight;
+                    }
                 }
                 break;
             };
@@ -103,7 +112,9 @@ impl PathTracer {
                             scene.light_pdf_incident_w(light, previous_point, surface.point);
                         balance(previous_pdf_w, light_pdf)
                     };
-                    radiance += throughput * emitted * weight;
+                    if self.keeps(depth) {
+                        radiance += throughput * emitted * weight;
+                    }
                 }
             }
             if depth == self.max_depth {
@@ -114,7 +125,10 @@ impl PathTracer {
             let bsdf = Bsdf::new(material, surface.shading_normal, surface.geometric_normal);
 
             if !bsdf.is_delta() {
-                radiance += throughput * self.next_event(scene, &surface, &bsdf, wo, sampler, rays);
+                let direct = self.next_event(scene, &surface, &bsdf, wo, sampler, rays);
+                if self.keeps(depth + 1) {
+                    radiance += throughput * direct;
+                }
             }
 
             let u_lobe = sampler.next_f32();
@@ -175,7 +189,7 @@ impl PathTracer {
             return Rgb::ZERO;
         }
         rays.shadow += 1;
-        if scene.occluded(&surface.spawn_shadow(sample.wi, sample.distance)) {
+        if scene.occluded(&surface.shadow_ray_to_light(&sample)) {
             return Rgb::ZERO;
         }
         let light_pdf = pmf * sample.pdf_w;

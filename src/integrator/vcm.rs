@@ -78,6 +78,8 @@ pub struct VcmSettings {
     /// Keep only the connection technique with `s` view and `t` light vertices (pbrt's
     /// strategy images; merges are dropped when set).
     pub technique: Option<(u32, u32)>,
+    /// Keep only paths of this many segments, merges included.
+    pub path_length: Option<u32>,
     /// Trace the shadow rays of a view vertex's connections as Embree packets (the same
     /// image; `benches/traversal.rs` measures which is faster).
     pub connection_packets: bool,
@@ -93,6 +95,7 @@ impl VcmSettings {
             radius_factor: 0.003,
             radius_alpha: 0.75,
             technique: None,
+            path_length: None,
             connection_packets: false,
         }
     }
@@ -418,7 +421,9 @@ impl Integrator for Vcm {
 impl VcmPass<'_> {
     /// Whether the technique with `s` view and `t` light vertices contributes.
     fn keeps(&self, s: u32, t: u32) -> bool {
-        self.engine.settings.technique.is_none_or(|only| only == (s, t))
+        let settings = &self.engine.settings;
+        settings.technique.is_none_or(|only| only == (s, t))
+            && settings.path_length.is_none_or(|length| s + t == length + 1)
     }
 
     fn light_bsdf<'s>(&'s self, v: &LightVertex) -> Bsdf<'s> {
@@ -665,7 +670,7 @@ impl VcmPass<'_> {
             light: None,
             distance: 0.0,
         };
-        if self.scene.occluded(&origin.spawn_shadow(dir, distance)) {
+        if self.scene.occluded(&origin.shadow_ray_to(camera.position, None)) {
             return;
         }
         // Weighed only when visible: the general heuristics' weights cost more than the ray.
@@ -1011,7 +1016,7 @@ impl VcmPass<'_> {
         let bsdf_fwd_w = if ls.delta { 0.0 } else { eval.pdf_w_fwd };
         // Visibility first: the general heuristics' weights cost more than a shadow ray.
         rays.shadow += 1;
-        if self.scene.occluded(&surface.spawn_shadow(ls.wi, ls.distance)) {
+        if self.scene.occluded(&surface.shadow_ray_to_light(&ls)) {
             return Rgb::ZERO;
         }
         let weight = if self.general() {
@@ -1110,7 +1115,7 @@ impl VcmPass<'_> {
             if unweighted == Rgb::ZERO || !unweighted.is_finite() {
                 continue;
             }
-            let shadow = surface.spawn_shadow(dir, distance);
+            let shadow = surface.shadow_ray_to(v.position, Some(v.geometric_normal));
             rays.shadow += 1;
             // Visibility before the weight (the general heuristics' weights cost more than a
             // shadow ray), except for packets, which trace the whole batch at the end.
@@ -1165,7 +1170,10 @@ impl VcmPass<'_> {
         let mut sum = Rgb::ZERO;
         profile::time(Kind::PhotonQuery, || {
             photons.for_each_within(at.surface.point, k.radius, |v| {
-                if v.path_length + state.path_length > max_depth {
+                let length = v.path_length + state.path_length;
+                if length > max_depth
+                    || self.engine.settings.path_length.is_some_and(|l| l != length)
+                {
                     return;
                 }
                 let eval = at.bsdf.eval(at.wo, v.wo, TransportMode::Radiance);

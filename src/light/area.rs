@@ -147,6 +147,7 @@ fn incident_from_point(
         emission_pdf_w: cos_at_light * FRAC_1_PI,
         cos_at_light,
         delta: false,
+        normal: Some(normal),
     })
 }
 

@@ -29,6 +29,7 @@ impl DirectionalLight {
             emission_pdf_w: 1.0,
             cos_at_light: 1.0,
             delta: true,
+            normal: None,
         })
     }
 
@@ -68,6 +69,7 @@ impl EnvironmentLight {
             emission_pdf_w: UNIFORM_SPHERE_PDF,
             cos_at_light: 1.0,
             delta: false,
+            normal: None,
         })
     }
 

@@ -46,6 +46,9 @@ pub struct LightSample {
     pub cos_at_light: f32,
     /// The light is a delta in position or direction: no BSDF sample can hit it.
     pub delta: bool,
+    /// Unit normal of the emitting surface at the sampled point (area lights; `None` for
+    /// points and distant lights): the shadow ray's end is pushed off that surface.
+    pub normal: Option<Vec3>,
 }
 
 /// The start of a light sub-path.

@@ -30,6 +30,7 @@ impl PointLight {
             emission_pdf_w: UNIFORM_SPHERE_PDF,
             cos_at_light: 1.0,
             delta: true,
+            normal: None,
         })
     }
 

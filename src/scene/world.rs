@@ -5,8 +5,8 @@ use super::{CameraData, LightData, MaterialId, Mesh, SceneData, SceneError, Sphe
 use crate::camera::Camera;
 use crate::embree::{self, Device, Hit, Ray};
 use crate::light::{
-    DirectionalLight, EnvironmentLight, Light, LightSet, PointLight, SceneBounds, SphereLight,
-    TriangleLight,
+    DirectionalLight, EnvironmentLight, Light, LightSample, LightSet, PointLight, SceneBounds,
+    SphereLight, TriangleLight,
 };
 use crate::material::Material;
 use crate::profile::{self, Kind};
@@ -35,11 +35,17 @@ pub struct SurfaceHit {
     pub distance: f32,
 }
 
+/// How far ray ends are pushed off a surface at `point` to avoid hitting it again: relative to
+/// the magnitude of the coordinates, since float error grows with them.
+fn offset_scale(point: Vec3) -> f32 {
+    1e-4 * (1.0 + point.abs().max_element())
+}
+
 impl SurfaceHit {
     /// How far ray origins are pushed off the surface to avoid hitting it again: relative to
     /// the magnitude of the coordinates, since float error grows with them.
     fn offset_scale(&self) -> f32 {
-        1e-4 * (1.0 + self.point.abs().max_element())
+        offset_scale(self.point)
     }
 
     fn offset_origin(&self, direction: Vec3) -> Vec3 {
@@ -52,14 +58,41 @@ impl SurfaceHit {
         Ray::new(self.offset_origin(direction), direction)
     }
 
-    /// A shadow ray towards `direction` that stops just short of `distance`.
-    pub fn spawn_shadow(&self, direction: Vec3, distance: f32) -> Ray {
-        let t_far = if distance.is_finite() {
-            distance * (1.0 - 1e-4) - 2.0 * self.offset_scale()
-        } else {
-            f32::INFINITY
+    /// A shadow ray from this surface to `target`, a point on a surface whose unit normal is
+    /// `target_normal` (`None`: a point off every surface, such as the camera or a point
+    /// light).
+    ///
+    /// Both ends are pushed off their surfaces, each towards the other, and the ray is aimed
+    /// from one pushed end at the other. A ray that kept the unpushed direction would run
+    /// parallel to the segment, shifted by the origin's offset, and where the two surfaces
+    /// face each other its end can fall behind the target's surface: the target then occludes
+    /// itself, and connections between facing surfaces at grazing angles are lost.
+    pub fn shadow_ray_to(&self, target: Vec3, target_normal: Option<Vec3>) -> Ray {
+        let origin = self.offset_origin(target - self.point);
+        let end = match target_normal {
+            Some(n) => {
+                let side = if n.dot(origin - target) >= 0.0 { 1.0 } else { -1.0 };
+                target + n * (side * offset_scale(target))
+            }
+            None => target,
         };
-        Ray::segment(self.offset_origin(direction), direction, t_far)
+        let to_end = end - origin;
+        let length = to_end.length();
+        if length > 0.0 {
+            Ray::segment(origin, to_end / length, length * (1.0 - 1e-4))
+        } else {
+            Ray::segment(origin, Vec3::Z, 0.0) // the ends coincide (or are not finite)
+        }
+    }
+
+    /// A shadow ray towards light sample `light`: to its point, or along its direction
+    /// when the light is distant.
+    pub fn shadow_ray_to_light(&self, light: &LightSample) -> Ray {
+        if light.distance.is_finite() {
+            self.shadow_ray_to(self.point + light.wi * light.distance, light.normal)
+        } else {
+            Ray::new(self.offset_origin(light.wi), light.wi)
+        }
     }
 }
 

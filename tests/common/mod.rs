@@ -198,22 +198,33 @@ pub fn lit_box(size: u32, with: LitBox) -> SceneData {
     data
 }
 
-/// Means over the image and over its four quadrants (channel average), with standard errors.
+/// (mean, standard error) of the channel-averaged radiance over the whole `size`² image and
+/// its four quadrants.
 pub fn region_means(film: &Film, size: u32) -> Vec<(f64, f64)> {
-    let mean = film.mean();
-    let var = film.variance_of_mean();
     let half = size / 2;
     let mut regions = vec![(0, 0, size, size)];
     for (x0, y0) in [(0, 0), (half, 0), (0, half), (half, half)] {
         regions.push((x0, y0, x0 + half, y0 + half));
     }
+    rectangle_means(film, size, &regions)
+}
+
+/// (mean, standard error) of the channel-averaged radiance over each pixel rectangle
+/// `(x0, y0, x1, y1)` (exclusive ends) of an image `width` pixels wide.
+pub fn rectangle_means(
+    film: &Film,
+    width: u32,
+    regions: &[(u32, u32, u32, u32)],
+) -> Vec<(f64, f64)> {
+    let mean = film.mean();
+    let var = film.variance_of_mean();
     regions
-        .into_iter()
-        .map(|(x0, y0, x1, y1)| {
+        .iter()
+        .map(|&(x0, y0, x1, y1)| {
             let (mut m, mut v, mut n) = (0.0f64, 0.0f64, 0.0f64);
             for y in y0..y1 {
                 for x in x0..x1 {
-                    let i = (y * size + x) as usize;
+                    let i = (y * width + x) as usize;
                     m += mean[i].dot(Rgb::ONE) as f64 / 3.0;
                     // Var of a channel mean ≤ (sum of channel variances) / 3 by Cauchy–Schwarz,
                     // whatever the channels' correlation: a conservative error bound.
