@@ -1,0 +1,269 @@
+//! Light sub-paths: tracing and storing them, and light tracing (s = 1) splatted into the
+//! camera.
+
+use super::*;
+
+/// Where light tracing puts its contributions: (pixel, value) pairs and the ray counts.
+pub(super) type Splats<'s> = (&'s mut Vec<(u32, Rgb)>, &'s mut RayCounts);
+
+/// What one chunk of light sub-paths produced.
+#[derive(Default)]
+pub(super) struct LightChunk {
+    pub(super) vertices: Vec<LightVertex>,
+    /// Vertex ranges relative to the chunk.
+    pub(super) paths: Vec<LightPathInfo>,
+    pub(super) splats: Vec<(u32, Rgb)>,
+    pub(super) rays: RayCounts,
+    /// The general evaluator's buffers, reused by the chunk's camera connections.
+    pub(super) scratch: GeneralPath,
+}
+
+impl VcmPass<'_> {
+    /// Starts a light sub-path [tech. rep. (31)-(33)], traces it, and stores its vertices.
+    pub(super) fn trace_light_path(
+        &self,
+        sampler: &mut Sampler,
+        path: u32,
+        out: &mut LightChunk,
+    ) -> LightPathInfo {
+        let engine = self.engine;
+        let u_pick = sampler.next_f32();
+        let (u_pos, u_dir) = (sampler.next_2d(), sampler.next_2d());
+        let mut info = LightPathInfo::default();
+        let Some((_, light, pick, _)) = self.scene.lights.choose(u_pick) else { return info };
+        let Some(emission) = light.sample_emission(u_pos, u_dir) else { return info };
+        let emission_pdf_w = pick * emission.pdf_pos_a * emission.pdf_dir_w;
+        if !is_positive(emission_pdf_w) || emission.emitted == Rgb::ZERO {
+            return info;
+        }
+        let direct_pdf_a = pick
+            * match light {
+                Light::Environment(_) => emission.pdf_dir_w,
+                Light::Point(_) | Light::Directional(_) => 1.0,
+                Light::Triangle(_) | Light::Sphere(_) => emission.pdf_pos_a,
+            };
+        let surface = matches!(light, Light::Triangle(_) | Light::Sphere(_));
+        info.selection = pick;
+        info.hittable = surface || matches!(light, Light::Environment(_));
+        info.at_infinity = emission.at_infinity;
+        // The light footprint starts with the emitting area: the surface, or a distant
+        // light's emission disk.
+        let emits_from_area = surface || emission.at_infinity;
+        info.light_area = if emits_from_area { 1.0 / emission.pdf_pos_a } else { 0.0 };
+        let cos_light = if emission.at_infinity { 1.0 } else { emission.cos_at_light };
+        let mut state = SubPath {
+            throughput: emission.emitted * (emission.cos_at_light / emission_pdf_w),
+            path_length: 1,
+            finite_light: !emission.at_infinity,
+            specular: true,
+            sums: PartialSums::light_start(
+                &self.k.mis,
+                direct_pdf_a,
+                emission_pdf_w,
+                cos_light,
+                light.is_delta(),
+            ),
+            // A sun's parallel beam is a delta in direction: an infinite density, which adds
+            // no solid angle to the light footprint (Eq. 5).
+            pending_pdf_w: if emission.delta_direction {
+                f32::INFINITY
+            } else {
+                emission.pdf_dir_w
+            },
+            pending_cos: cos_light,
+        };
+        let normal = match light {
+            Light::Triangle(l) => l.normal,
+            Light::Sphere(l) => (emission.origin - l.center).normalize_or_zero(),
+            _ => emission.direction,
+        };
+        // The source vertex: only its densities matter (the general evaluator's x_k).
+        let source = LightVertex {
+            position: emission.origin,
+            shading_normal: normal,
+            geometric_normal: normal,
+            material: 0,
+            wo: emission.direction,
+            throughput: Rgb::ONE / (pick * emission.pdf_pos_a),
+            path_length: 0,
+            sums: state.sums,
+            densities: SubPathDensities { own_a: direct_pdf_a, ..SubPathDensities::default() },
+            index: 0,
+            path,
+        };
+        let start = out.vertices.len();
+        out.vertices.push(source);
+
+        // Light tracing alone also sees emitters directly (s = 1, t = 1), which the other
+        // modes leave to view sub-paths hitting the light.
+        if engine.light_trace_only
+            && surface
+            && normal.dot(self.camera.position - emission.origin) > 0.0
+        {
+            let lit = match light {
+                Light::Triangle(l) => l.radiance,
+                Light::Sphere(l) => l.radiance,
+                _ => Rgb::ZERO,
+            };
+            if self.keeps(1, 1) {
+                self.splat_to_camera(&source, lit, None, (&mut out.splats, &mut out.rays));
+            }
+        }
+
+        let scale = 1e-4 * (1.0 + emission.origin.abs().max_element());
+        let mut ray = Ray { t_near: scale, ..Ray::new(emission.origin, emission.direction) };
+        loop {
+            out.rays.bounce += 1;
+            let Some(hit) = self.scene.intersect(&ray) else { break };
+            let wo = -ray.direction;
+            let cos_fix = hit.shading_normal.dot(wo).abs();
+            if cos_fix < 1e-7 {
+                break;
+            }
+            // Distant lights' densities are per solid angle: no distance conversion.
+            let per_area = state.path_length > 1 || state.finite_light;
+            state.sums.after_hit(per_area.then_some(hit.distance), cos_fix);
+
+            let material = &self.scene.materials[hit.material as usize];
+            let bsdf = Bsdf::new(material, hit.shading_normal, hit.geometric_normal);
+            let own_a = if per_area {
+                state.pending_pdf_w * cos_fix / (hit.distance * hit.distance)
+            } else {
+                // A parallel beam from the disk: the disk's density projected on the surface.
+                emission.pdf_pos_a * cos_fix
+            };
+            let vertex = LightVertex {
+                position: hit.point,
+                shading_normal: hit.shading_normal,
+                geometric_normal: hit.geometric_normal,
+                material: hit.material,
+                wo,
+                throughput: state.throughput,
+                path_length: state.path_length,
+                sums: state.sums,
+                densities: SubPathDensities {
+                    own_w: state.pending_pdf_w,
+                    own_a,
+                    rev_w: 0.0,
+                    rev_a: 0.0,
+                    distance_prev: hit.distance,
+                    cos_prev: state.pending_cos,
+                    delta: bsdf.is_delta(),
+                    photon_density: 0.0, // set once the iteration's photons are counted
+                },
+                index: 0, // set when the chunks are joined
+                path,
+            };
+            out.vertices.push(vertex);
+            if !bsdf.is_delta()
+                && (engine.use_vc || engine.light_trace_only)
+                && state.path_length < engine.settings.max_depth
+                && self.keeps(1, state.path_length + 1)
+            {
+                let splat = (&mut out.splats, &mut out.rays);
+                let path = &out.vertices[start..];
+                self.splat_vertex_to_camera(path, &info, &bsdf, splat, &mut out.scratch);
+            }
+            if state.path_length + 2 > engine.settings.max_depth {
+                break;
+            }
+            let Some((next, rev_w)) =
+                self.scatter(&bsdf, &hit, wo, &mut state, TransportMode::Importance, sampler)
+            else {
+                break;
+            };
+            // The predecessor's density as the camera side would sample it from here.
+            // A distant light's source is a direction: its density stays per solid angle.
+            let n = out.vertices.len();
+            let here = out.vertices[n - 1].densities;
+            let previous = &mut out.vertices[n - 2].densities;
+            previous.rev_w = rev_w;
+            previous.rev_a = toward_source_area(rev_w, &here, n - 2 == start, &info);
+            ray = next;
+        }
+        info
+    }
+
+    /// Connects the last vertex of `path` (a light sub-path from its source) to the camera
+    /// (s = 1) [tech. rep. (46)-(47)].
+    pub(super) fn splat_vertex_to_camera(
+        &self,
+        path: &[LightVertex],
+        info: &LightPathInfo,
+        bsdf: &Bsdf,
+        out: Splats,
+        scratch: &mut GeneralPath,
+    ) {
+        let Some(v) = path.last() else { return };
+        let to_camera = (self.camera.position - v.position).normalize_or_zero();
+        let eval = bsdf.eval(v.wo, to_camera, TransportMode::Importance);
+        if eval.f == Rgb::ZERO {
+            return;
+        }
+        let mut weight = |camera_pdf_a: f32, pixel_pdf_w: f32, distance: f32| {
+            let rev_w = eval.pdf_w_rev;
+            self.light_tracing_weight(
+                path,
+                info,
+                camera_pdf_a,
+                pixel_pdf_w,
+                distance,
+                rev_w,
+                scratch,
+            )
+        };
+        self.splat_to_camera(v, eval.f, Some(&mut weight), out);
+    }
+
+    /// Splats `throughput · f · We · G` of vertex `v` into the pixel it projects to, weighted
+    /// by `weight(camera_pdf_a, pixel_pdf_w, distance)` (`None`: unweighted).
+    pub(super) fn splat_to_camera(
+        &self,
+        v: &LightVertex,
+        f: Rgb,
+        weight: Option<&mut dyn FnMut(f32, f32, f32) -> f32>,
+        (splats, rays): Splats,
+    ) {
+        let camera = self.camera;
+        let to_camera = camera.position - v.position;
+        let d2 = to_camera.length_squared();
+        let distance = d2.sqrt();
+        let dir = to_camera / distance;
+        let Some(raster) = camera.raster_of_direction(-dir) else { return };
+        let cos_to_camera = v.shading_normal.dot(dir).abs();
+        // Density of the camera choosing this direction, per pixel, converted to area at p.
+        let pixel_pdf_w = camera.pdf_w(-dir) * camera.pixel_count() as f32;
+        let camera_pdf_a = pixel_pdf_w * cos_to_camera / d2;
+        let unweighted = v.throughput * f * (camera_pdf_a / self.k.light_path_count);
+        if unweighted == Rgb::ZERO || !unweighted.is_finite() {
+            return;
+        }
+        rays.shadow += 1;
+        let origin = SurfaceHit {
+            point: v.position,
+            geometric_normal: v.geometric_normal,
+            shading_normal: v.shading_normal,
+            material: 0,
+            light: None,
+            distance: 0.0,
+        };
+        if self.scene.occluded(&origin.shadow_ray_to(camera.position, None)) {
+            return;
+        }
+        // Weighed only when visible: the general heuristics' weights cost more than the ray.
+        let w = match weight {
+            Some(weight) if !self.engine.light_trace_only => {
+                weight(camera_pdf_a, pixel_pdf_w, distance)
+            }
+            _ => 1.0,
+        };
+        let contribution = unweighted * w;
+        if contribution == Rgb::ZERO || !contribution.is_finite() {
+            return;
+        }
+        let (x, y) = (raster.x as u32, raster.y as u32);
+        if x < camera.width && y < camera.height {
+            splats.push((y * camera.width + x, contribution));
+        }
+    }
+}

@@ -1,0 +1,399 @@
+//! The bidirectional engine: light tracing, PPM, BPM, BPT and VCM as sets of enabled
+//! techniques of one algorithm (Georgiev et al. 2012, "Light Transport Simulation with Vertex
+//! Connection and Merging", and its technical report "Implementing Vertex Connection and
+//! Merging", cited below as [tech. rep. (N)]).
+//!
+//! Per iteration: `nΦ` light sub-paths are traced (their vertices stored, light tracing
+//! splatted), the vertices go into a kd-tree, then one view sub-path per pixel connects to
+//! the light source (next-event estimation), to the vertices of "its" light sub-path, and
+//! merges with the photons near each of its vertices.
+//!
+//! MIS: the balance heuristic. Plain VCM and BPT evaluate it in constant time per technique
+//! with the recursive partial sums `d_vcm`, `d_vc`, `d_vm` carried along each sub-path
+//! [tech. rep. §4]: with the report's notation, merges count `n_VM = nΦ` times and connections
+//! `n_VC = 1`, so `η = π r² nΦ` weighs merging against connecting [tech. rep. (20)]. OVCM and
+//! VCM* use the general full-path evaluator; `weights.rs` is where the two meet.
+//!
+//! The files: this one (settings, the iteration: light sub-paths in, photon map built),
+//! `vertex.rs` (the sub-path records), `light_path.rs` (tracing light sub-paths, light tracing),
+//! `view_path.rs` (the view walk), `techniques.rs` (what is evaluated at a view vertex),
+//! `weights.rs` (each technique's weight, by evaluator), `general_path.rs` (full paths for the
+//! general evaluator), `shadow_batch.rs` (connection rays as packets), `probe.rs` (`--aov`).
+//!
+//! Russian roulette is not folded into the densities: weights computed from the same
+//! densities for every technique still sum to one, so the estimate stays unbiased.
+
+use super::{Integrator, IterationPass, MergeProbe, RayCounts};
+use crate::camera::Camera;
+use crate::embree::Ray;
+use crate::light::{Light, LightSample};
+use crate::material::{Bsdf, TransportMode};
+use crate::mis::full_path::{FullPath, FullVertex, MergeSetup, Reuse, Technique, TechniqueSet};
+use crate::mis::vcm_sums::{self, PartialSums, VcmWeights};
+use crate::photon::density::PhotonDensity;
+use crate::photon::{KdTree, Positioned};
+use crate::profile::{self, Kind};
+use crate::sampling::{Sampler, Stream};
+use crate::scene::{Scene, SurfaceHit};
+use crate::spectrum::{max_component, Rgb};
+use glam::Vec3;
+use rayon::prelude::*;
+use std::f32::consts::PI;
+
+mod general_path;
+mod light_path;
+mod probe;
+mod shadow_batch;
+mod techniques;
+mod vertex;
+mod view_path;
+mod weights;
+use general_path::*;
+use light_path::*;
+use shadow_batch::*;
+use techniques::*;
+use vertex::*;
+pub use vertex::{LightVertex, SubPathDensities};
+use view_path::*;
+use weights::*;
+
+/// Which techniques are enabled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Light sub-paths connected to the camera only (s = 1), unweighted.
+    LightTracing,
+    /// Merging at the first non-delta view vertex only, unweighted.
+    Ppm,
+    /// Merging at every non-delta view vertex, weighted among merges.
+    Bpm,
+    /// Every connection: emitter hits, next-event, camera connections, inner connections.
+    Bpt,
+    /// Connections and merges.
+    Vcm,
+}
+
+/// How the engine weighs its techniques (all balance heuristic, Eq. 1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Weighting {
+    /// The constant-cost recursive partial sums: every merge counts nΦ (plain VCM).
+    Fast,
+    /// The general full-path evaluator with every merge counting nΦ: the same weights as
+    /// `Fast`, at linear cost (a reference and a test).
+    GeneralVcm,
+    /// OVCM: each merge counts n_i from both sub-paths' footprints (Eq. 10).
+    Ovcm { c: f32, epsilon: f32 },
+    /// VCM*: each merge counts n_i from the photon density at its vertex, accumulated over
+    /// iterations in a hashed grid of `cells` counters.
+    VcmStar { cells: usize },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VcmSettings {
+    pub mode: Mode,
+    pub weighting: Weighting,
+    /// Longest path in segments.
+    pub max_depth: u32,
+    /// Light sub-paths per iteration (`None`: one per pixel).
+    pub light_paths: Option<usize>,
+    /// Initial merging radius relative to the scene's bounding-sphere radius.
+    pub radius_factor: f32,
+    /// Radius reduction exponent α of r_i = r0 (i + 1)^((α − 1)/2).
+    pub radius_alpha: f32,
+    /// Keep only the connection technique with `s` view and `t` light vertices (pbrt's
+    /// strategy images; merges are dropped when set).
+    pub technique: Option<(u32, u32)>,
+    /// Keep only paths of this many segments, merges included.
+    pub path_length: Option<u32>,
+    /// Trace the shadow rays of a view vertex's connections as Embree packets (the same
+    /// image; `benches/traversal.rs` measures which is faster).
+    pub connection_packets: bool,
+}
+
+impl VcmSettings {
+    pub fn new(mode: Mode, max_depth: u32) -> VcmSettings {
+        VcmSettings {
+            mode,
+            weighting: Weighting::Fast,
+            max_depth,
+            light_paths: None,
+            radius_factor: 0.003,
+            radius_alpha: 0.75,
+            technique: None,
+            path_length: None,
+            connection_packets: false,
+        }
+    }
+}
+
+pub struct Vcm {
+    settings: VcmSettings,
+    /// The techniques for the general evaluator.
+    techniques: TechniqueSet,
+    light_trace_only: bool,
+    use_vc: bool,
+    use_vm: bool,
+    ppm: bool,
+    base_radius: f32,
+    /// VCM*'s photon counts over the iterations so far.
+    density: Option<std::sync::RwLock<PhotonDensity>>,
+}
+
+/// `x > 0`, false for NaN: densities that fail it end the path or skip the technique.
+fn is_positive(x: f32) -> bool {
+    x > 0.0
+}
+
+/// Russian roulette starts at this many segments (as in the path tracer).
+const ROULETTE_START: u32 = 3;
+
+/// Light sub-paths are traced in chunks of this many, in parallel; results are concatenated
+/// in chunk order, so the vertex list does not depend on the number of threads.
+const LIGHT_CHUNK: usize = 256;
+
+/// Per-iteration constants.
+#[derive(Debug, Clone, Copy)]
+struct IterationConstants {
+    radius: f32,
+    /// 1 / (π r² nΦ): merges divide their summed contributions by it.
+    vm_normalization: f32,
+    mis: VcmWeights,
+    light_path_count: f32,
+}
+
+impl Vcm {
+    pub fn new(settings: VcmSettings, scene: &Scene) -> Vcm {
+        let (light_trace_only, use_vc, use_vm, ppm) = match settings.mode {
+            Mode::LightTracing => (true, false, false, false),
+            Mode::Ppm => (false, false, true, true),
+            Mode::Bpm => (false, false, true, false),
+            Mode::Bpt => (false, true, false, false),
+            Mode::Vcm => (false, true, true, false),
+        };
+        let base_radius = settings.radius_factor * scene.bounds.radius;
+        let techniques = TechniqueSet {
+            connections: use_vc,
+            light_tracing: use_vc,
+            emitter_hits: true,
+            merges: use_vm,
+        };
+        // Cells twice the initial merge radius: a few merge discs' worth of photons each.
+        let density = match settings.weighting {
+            Weighting::VcmStar { cells } => {
+                Some(std::sync::RwLock::new(PhotonDensity::new(2.0 * base_radius, cells)))
+            }
+            _ => None,
+        };
+        Vcm { settings, techniques, light_trace_only, use_vc, use_vm, ppm, base_radius, density }
+    }
+
+    fn constants(&self, iteration: u32, light_path_count: usize) -> IterationConstants {
+        let exponent = 0.5 * (self.settings.radius_alpha - 1.0);
+        let radius = (self.base_radius * ((iteration + 1) as f32).powf(exponent)).max(1e-7);
+        let n = light_path_count as f32;
+        let merge_area = PI * radius * radius;
+        IterationConstants {
+            radius,
+            vm_normalization: 1.0 / (merge_area * n),
+            mis: VcmWeights::new(merge_area, n, self.use_vc, self.use_vm),
+            light_path_count: n,
+        }
+    }
+}
+
+/// One iteration: the light sub-paths, their photon map, and the splatted light tracing.
+struct VcmPass<'a> {
+    engine: &'a Vcm,
+    scene: &'a Scene,
+    camera: &'a Camera,
+    k: IterationConstants,
+    light_vertices: Vec<LightVertex>,
+    paths: Vec<LightPathInfo>,
+    photons: Option<KdTree<LightVertex>>,
+    splats: Option<Vec<Rgb>>,
+    /// VCM*'s density, read-only during the camera pass.
+    density: Option<std::sync::RwLockReadGuard<'a, PhotonDensity>>,
+}
+
+impl Integrator for Vcm {
+    fn carries_state(&self) -> bool {
+        self.density.is_some()
+    }
+
+    fn begin_iteration<'a>(
+        &'a self,
+        scene: &'a Scene,
+        camera: &'a Camera,
+        seed: u64,
+        iteration: u32,
+        rays: &mut RayCounts,
+    ) -> Box<dyn IterationPass + 'a> {
+        let light_path_count = self.settings.light_paths.unwrap_or(camera.pixel_count()).max(1);
+        let k = self.constants(iteration, light_path_count);
+        let mut pass = VcmPass {
+            engine: self,
+            scene,
+            camera,
+            k,
+            light_vertices: Vec::new(),
+            paths: Vec::with_capacity(light_path_count),
+            photons: None,
+            splats: None,
+            density: None,
+        };
+        let chunk_count = light_path_count.div_ceil(LIGHT_CHUNK);
+        let chunks: Vec<LightChunk> = (0..chunk_count)
+            .into_par_iter()
+            .map(|c| {
+                let mut chunk = LightChunk::default();
+                let first = c * LIGHT_CHUNK;
+                for index in first..(first + LIGHT_CHUNK).min(light_path_count) {
+                    let mut sampler =
+                        Sampler::new(seed, iteration as u64, Stream::Light, index as u64);
+                    let start = chunk.vertices.len() as u32;
+                    let mut info = pass.trace_light_path(&mut sampler, index as u32, &mut chunk);
+                    info.start = start;
+                    info.end = chunk.vertices.len() as u32;
+                    chunk.paths.push(info);
+                }
+                chunk
+            })
+            .collect();
+
+        let total: usize = chunks.iter().map(|c| c.vertices.len()).sum();
+        pass.light_vertices.reserve(total);
+        let mut splat_image =
+            (self.light_trace_only || self.use_vc).then(|| vec![Rgb::ZERO; camera.pixel_count()]);
+        for chunk in &chunks {
+            let offset = pass.light_vertices.len() as u32;
+            pass.light_vertices.extend(
+                chunk
+                    .vertices
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| LightVertex { index: offset + i as u32, ..*v }),
+            );
+            pass.paths.extend(chunk.paths.iter().map(|p| LightPathInfo {
+                start: p.start + offset,
+                end: p.end + offset,
+                ..*p
+            }));
+            rays.add(&chunk.rays);
+            if let Some(image) = splat_image.as_mut() {
+                for &(pixel, value) in &chunk.splats {
+                    image[pixel as usize] += value;
+                }
+            }
+        }
+        pass.splats = splat_image;
+        if let Some(density) = &self.density {
+            // Count this iteration's photons, then give every light vertex its density.
+            if let Ok(mut grid) = density.write() {
+                let photons = pass.light_vertices.iter().filter(|v| v.connectable());
+                grid.add_iteration(photons.map(|v| v.position));
+                pass.light_vertices.par_iter_mut().for_each(|v| {
+                    v.densities.photon_density = grid.density(v.position, v.geometric_normal);
+                });
+            }
+            pass.density = density.read().ok();
+        }
+        if self.use_vm {
+            let photons: Vec<LightVertex> =
+                pass.light_vertices.iter().filter(|v| v.connectable()).copied().collect();
+            profile::count_items(Kind::PhotonMapBuild, photons.len() as u64);
+            pass.photons = Some(profile::time(Kind::PhotonMapBuild, || KdTree::build(photons)));
+        }
+        Box::new(pass)
+    }
+}
+
+impl VcmPass<'_> {
+    /// Whether the technique with `s` view and `t` light vertices contributes.
+    fn keeps(&self, s: u32, t: u32) -> bool {
+        let settings = &self.engine.settings;
+        settings.technique.is_none_or(|only| only == (s, t))
+            && settings.path_length.is_none_or(|length| s + t == length + 1)
+    }
+
+    fn light_bsdf<'s>(&'s self, v: &LightVertex) -> Bsdf<'s> {
+        Bsdf::new(&self.scene.materials[v.material as usize], v.shading_normal, v.geometric_normal)
+    }
+
+    /// Samples the next direction and updates the partial sums [tech. rep. (34)-(36)];
+    /// returns the next ray and the reverse density of the sample (of the direction back
+    /// to the predecessor), or `None` when the path ends.
+    fn scatter(
+        &self,
+        bsdf: &Bsdf,
+        hit: &SurfaceHit,
+        wo: Vec3,
+        state: &mut SubPath,
+        mode: TransportMode,
+        sampler: &mut Sampler,
+    ) -> Option<(Ray, f32)> {
+        let u_lobe = sampler.next_f32();
+        let sample = bsdf.sample(wo, u_lobe, sampler.next_2d(), mode)?;
+        if !is_positive(sample.pdf_w_fwd) {
+            return None;
+        }
+        let cos_out = sample.wi.dot(hit.shading_normal).abs();
+        state.sums.after_scatter(
+            &self.k.mis,
+            sample.delta,
+            cos_out,
+            sample.pdf_w_fwd,
+            sample.pdf_w_rev,
+        );
+        state.specular &= sample.delta;
+        let weight = sample.f * (cos_out / sample.pdf_w_fwd);
+        state.throughput *= weight;
+        // Russian roulette by the vertex's own albedo estimate (the sample weight), so that
+        // both sub-paths end at the rate their energy decays.
+        if state.path_length >= ROULETTE_START {
+            let survive = max_component(weight).min(1.0);
+            if sampler.next_f32() >= survive {
+                return None;
+            }
+            state.throughput /= survive;
+        }
+        if !state.throughput.is_finite() || state.throughput == Rgb::ZERO {
+            return None;
+        }
+        state.path_length += 1;
+        state.pending_pdf_w = sample.pdf_w_fwd;
+        state.pending_cos = cos_out;
+        Some((hit.spawn(sample.wi), sample.pdf_w_rev))
+    }
+}
+
+impl IterationPass for VcmPass<'_> {
+    fn radiance(
+        &self,
+        ray: Ray,
+        first: Option<SurfaceHit>,
+        sampler: &mut Sampler,
+        pixel: usize,
+        rays: &mut RayCounts,
+    ) -> Rgb {
+        if self.engine.light_trace_only {
+            return Rgb::ZERO;
+        }
+        self.trace_view_path(ray, first, sampler, pixel, rays)
+    }
+
+    fn splats(&self) -> Option<&[Rgb]> {
+        self.splats.as_deref()
+    }
+
+    fn traces_camera_paths(&self) -> bool {
+        !self.engine.light_trace_only
+    }
+
+    fn merge_probe(
+        &self,
+        ray: Ray,
+        first: Option<SurfaceHit>,
+        sampler: &mut Sampler,
+    ) -> Option<MergeProbe> {
+        self.engine.use_vm.then(|| self.probe(ray, first, sampler))
+    }
+}

@@ -1,0 +1,214 @@
+//! The techniques evaluated at a view vertex: emitter hits (t = 0), next-event estimation
+//! (t = 1), connections to the pixel's light sub-path, and merges with nearby photons.
+
+use super::*;
+
+impl VcmPass<'_> {
+    /// An emitter hit by the view sub-path (t = 0) [tech. rep. (42)-(43)].
+    pub(super) fn emitter_radiance(
+        &self,
+        at: &ViewVertex,
+        light: u32,
+        scratch: &mut GeneralPath,
+    ) -> Rgb {
+        let (state, surface) = (at.state, at.surface);
+        let radiance = self.scene.emitted(surface, at.wo);
+        if radiance == Rgb::ZERO || state.path_length == 1 {
+            return radiance;
+        }
+        // Merging alone cannot sample purely specular view paths: they keep the light, and
+        // every other path is left to merging.
+        if self.engine.use_vm && !self.engine.use_vc {
+            return if state.specular { radiance } else { Rgb::ZERO };
+        }
+        let lights = &self.scene.lights;
+        let pick = lights.selection_pmf(light as usize);
+        let l = &lights.lights[light as usize];
+        let (pdf_pos, pdf_dir) = l.pdf_emission(at.wo, surface.geometric_normal);
+        let hit = EmitterHit { pick, pdf_pos, pdf_dir, direct_pdf_a: pick * l.pdf_direct() };
+        radiance * self.emitter_hit_weight(at, &hit, scratch)
+    }
+
+    /// The environment seen by an escaping view ray [tech. rep. (42)-(43)], called before the
+    /// (absent) hit updates the partial sums: distant lights use solid-angle densities.
+    pub(super) fn environment_radiance(
+        &self,
+        state: &SubPath,
+        escaped: &Ray,
+        view: &[SubPathDensities],
+        scratch: &mut GeneralPath,
+    ) -> Rgb {
+        let lights = &self.scene.lights;
+        let Some((index, env)) = lights.environment_light() else { return Rgb::ZERO };
+        if state.path_length == 1 {
+            return env.radiance;
+        }
+        if self.engine.use_vm && !self.engine.use_vc {
+            return if state.specular { env.radiance } else { Rgb::ZERO };
+        }
+        let weight = self.environment_weight(state, view, escaped, index, scratch);
+        weight.map_or(Rgb::ZERO, |w| env.radiance * w)
+    }
+
+    /// Next-event estimation (t = 1) [tech. rep. (44)-(45)].
+    pub(super) fn next_event(
+        &self,
+        at: &ViewVertex,
+        sampler: &mut Sampler,
+        rays: &mut RayCounts,
+        scratch: &mut GeneralPath,
+    ) -> Rgb {
+        let (state, surface) = (at.state, at.surface);
+        let u_pick = sampler.next_f32();
+        let u = sampler.next_2d();
+        if state.path_length + 1 > self.engine.settings.max_depth {
+            return Rgb::ZERO;
+        }
+        let Some((_, light, pick, _)) = self.scene.lights.choose(u_pick) else { return Rgb::ZERO };
+        let Some(ls) = light.sample_incident(surface.point, u) else { return Rgb::ZERO };
+        if ls.arriving == Rgb::ZERO || !is_positive(ls.pdf_w) {
+            return Rgb::ZERO;
+        }
+        let eval = at.bsdf.eval(at.wo, ls.wi, TransportMode::Radiance);
+        if eval.f == Rgb::ZERO {
+            return Rgb::ZERO;
+        }
+        let cos_to_light = ls.wi.dot(surface.shading_normal).abs();
+        let bsdf_fwd_w = if ls.delta { 0.0 } else { eval.pdf_w_fwd };
+        // Visibility first: the general heuristics' weights cost more than a shadow ray.
+        rays.shadow += 1;
+        if self.scene.occluded(&surface.shadow_ray_to_light(&ls)) {
+            return Rgb::ZERO;
+        }
+        let weight = self.next_event_weight(
+            at,
+            &ls,
+            light,
+            pick,
+            cos_to_light,
+            bsdf_fwd_w,
+            eval.pdf_w_rev,
+            scratch,
+        );
+        eval.f * ls.arriving * (weight * cos_to_light / (pick * ls.pdf_w))
+    }
+
+    /// Connections to the vertices of this pixel's light sub-path [tech. rep. (40)-(41)].
+    pub(super) fn connect(
+        &self,
+        at: &ViewVertex,
+        light_path: usize,
+        rays: &mut RayCounts,
+        scratch: &mut GeneralPath,
+    ) -> Rgb {
+        let (state, surface) = (at.state, at.surface);
+        let Some(info) = self.paths.get(light_path) else { return Rgb::ZERO };
+        let path = &self.light_vertices[info.start as usize..info.end as usize];
+        let mut sum = Rgb::ZERO;
+        let mut batch = self.engine.settings.connection_packets.then(ShadowBatch::default);
+        for (j, v) in path.iter().enumerate() {
+            // Vertices are stored in order of path length.
+            if v.path_length + 1 + state.path_length > self.engine.settings.max_depth {
+                break;
+            }
+            if !v.connectable() || !self.keeps(state.path_length + 1, v.path_length + 1) {
+                continue;
+            }
+            let to_light = v.position - surface.point;
+            let d2 = to_light.length_squared();
+            if !is_positive(d2) {
+                continue;
+            }
+            let distance = d2.sqrt();
+            let dir = to_light / distance;
+            let camera_eval = at.bsdf.eval(at.wo, dir, TransportMode::Radiance);
+            if camera_eval.f == Rgb::ZERO {
+                continue;
+            }
+            let light_eval = self.light_bsdf(v).eval(v.wo, -dir, TransportMode::Importance);
+            if light_eval.f == Rgb::ZERO {
+                continue;
+            }
+            let cos_camera = dir.dot(surface.shading_normal).abs();
+            let cos_light = dir.dot(v.shading_normal).abs();
+            let geometry = cos_camera * cos_light / d2;
+            let camera_pdf_a = camera_eval.pdf_w_fwd * cos_light / d2;
+            let light_pdf_a = light_eval.pdf_w_fwd * cos_camera / d2;
+            let unweighted = camera_eval.f * light_eval.f * v.throughput * geometry;
+            if unweighted == Rgb::ZERO || !unweighted.is_finite() {
+                continue;
+            }
+            let shadow = surface.shadow_ray_to(v.position, Some(v.geometric_normal));
+            rays.shadow += 1;
+            // Visibility before the weight (the general heuristics' weights cost more than a
+            // shadow ray), except for packets, which trace the whole batch at the end.
+            if batch.is_none() && self.scene.occluded(&shadow) {
+                continue;
+            }
+            let link = Link {
+                distance,
+                camera_fwd_w: camera_eval.pdf_w_fwd,
+                camera_fwd_a: camera_pdf_a,
+                camera_rev_w: camera_eval.pdf_w_rev,
+                light_fwd_w: light_eval.pdf_w_fwd,
+                light_fwd_a: light_pdf_a,
+                light_rev_w: light_eval.pdf_w_rev,
+            };
+            let weight = self.connection_weight(at, &path[..=j], info, &link, scratch);
+            let contribution = unweighted * weight;
+            if !contribution.is_finite() {
+                continue;
+            }
+            match batch.as_mut() {
+                Some(batch) => batch.push(shadow, contribution, self.scene),
+                None => sum += contribution,
+            }
+        }
+        sum + batch.map_or(Rgb::ZERO, |b| b.finish(self.scene))
+    }
+
+    /// Merges with the photons within the radius [tech. rep. (37)-(39)].
+    pub(super) fn merge(&self, at: &ViewVertex, scratch: &mut GeneralPath) -> Rgb {
+        let Some(photons) = &self.photons else { return Rgb::ZERO };
+        let state = at.state;
+        let max_depth = self.engine.settings.max_depth;
+        let k = &self.k;
+        let ppm = self.engine.ppm;
+        let mut sum = Rgb::ZERO;
+        profile::time(Kind::PhotonQuery, || {
+            photons.for_each_within(at.surface.point, k.radius, |v| {
+                let length = v.path_length + state.path_length;
+                if length > max_depth
+                    || self.engine.settings.path_length.is_some_and(|l| l != length)
+                {
+                    return;
+                }
+                let eval = at.bsdf.eval(at.wo, v.wo, TransportMode::Radiance);
+                if eval.f == Rgb::ZERO {
+                    return;
+                }
+                let weight = if ppm {
+                    1.0
+                } else {
+                    self.merge_weight(at, v, eval.pdf_w_fwd, eval.pdf_w_rev, scratch)
+                };
+                sum += eval.f * v.throughput * weight;
+            })
+        });
+        sum * k.vm_normalization
+    }
+}
+
+/// A distant light as the end x_k of a full path assembled from the view side.
+pub(super) struct DistantEnd {
+    /// Probability of selecting the light.
+    pub(super) pick: f32,
+    /// Density of the emission disk, per area.
+    pub(super) pdf_pos: f32,
+    /// Density of choosing the direction, per solid angle (1 for a sun's delta).
+    pub(super) pdf_dir: f32,
+    /// Length of the segment from the disk to x_{k−1}.
+    pub(super) disk_distance: f32,
+    /// A sun: one direction, which view sub-paths cannot hit.
+    pub(super) delta_direction: bool,
+}

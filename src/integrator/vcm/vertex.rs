@@ -1,0 +1,153 @@
+//! The records of sub-path vertices: the densities the general evaluator walks, the stored
+//! light vertices, and the state of a sub-path while it is traced.
+
+use super::*;
+
+/// The densities of one sub-path vertex that the general evaluator needs, as seen from the
+/// sub-path that traced it ("own": from its predecessor; "rev": from its successor, set once
+/// the successor has sampled its next direction).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SubPathDensities {
+    /// Solid-angle density, at the predecessor, of the direction to this vertex.
+    pub own_w: f32,
+    /// The same per area here (for a light's own vertex: its positional density × selection;
+    /// for the camera: 1).
+    pub own_a: f32,
+    /// Solid-angle density, at the successor, of the direction back to this vertex.
+    pub rev_w: f32,
+    /// The same per area here.
+    pub rev_a: f32,
+    /// Length of the segment from the predecessor.
+    pub distance_prev: f32,
+    /// Cosine at the predecessor of the segment to this vertex.
+    pub cos_prev: f32,
+    pub delta: bool,
+    /// VCM*'s photon density here (0 unless VCM* weighs).
+    pub photon_density: f32,
+}
+
+impl SubPathDensities {
+    /// This vertex in a full path traced from the camera.
+    pub(super) fn as_camera_vertex(&self) -> FullVertex {
+        FullVertex {
+            pdf_camera_a: self.own_a as f64,
+            pdf_light_a: self.rev_a as f64,
+            pdf_camera_w: self.own_w,
+            pdf_light_w: self.rev_w,
+            distance_prev: self.distance_prev,
+            delta: self.delta,
+            photon_density: self.photon_density,
+        }
+    }
+
+    /// This vertex in a full path traced from the light; `distance_prev` is the distance to
+    /// the full path's previous vertex (the successor on the light sub-path).
+    pub(super) fn as_light_vertex(&self, distance_prev: f32) -> FullVertex {
+        FullVertex {
+            pdf_camera_a: self.rev_a as f64,
+            pdf_light_a: self.own_a as f64,
+            pdf_camera_w: self.rev_w,
+            pdf_light_w: self.own_w,
+            distance_prev,
+            delta: self.delta,
+            photon_density: self.photon_density,
+        }
+    }
+}
+
+/// Where a light sub-path's vertices are in the vertex list, and what its source was.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct LightPathInfo {
+    /// Index of the source vertex (path length 0); the path runs to `end` (exclusive).
+    pub(super) start: u32,
+    pub(super) end: u32,
+    /// Area of the emitting surface (0 for point lights): the light footprint's start.
+    pub(super) light_area: f32,
+    /// Probability of having selected the light.
+    pub(super) selection: f32,
+    /// View sub-paths can hit this light (area lights, the environment).
+    pub(super) hittable: bool,
+    /// A distant light: its source vertex is a direction, whose density from the other side
+    /// is per solid angle (no distance conversion).
+    pub(super) at_infinity: bool,
+}
+
+/// A light sub-path vertex: what connections and merges need, nothing more. Every vertex of
+/// a light sub-path is stored, the source (path length 0) and delta vertices included, since
+/// the general evaluator walks whole paths; connections and merges skip those.
+#[derive(Debug, Clone, Copy)]
+pub struct LightVertex {
+    pub position: Vec3,
+    pub shading_normal: Vec3,
+    pub geometric_normal: Vec3,
+    pub material: u32,
+    /// Unit direction towards the previous vertex (where the light came from).
+    pub wo: Vec3,
+    /// Light throughput: emitted power times the path's f·cos/pdf so far.
+    pub throughput: Rgb,
+    /// Segments from the light to this vertex (0: on the light).
+    pub path_length: u32,
+    pub sums: PartialSums,
+    pub densities: SubPathDensities,
+    /// Index of this vertex in the iteration's vertex list.
+    pub index: u32,
+    /// Index of its light sub-path.
+    pub path: u32,
+}
+
+impl LightVertex {
+    /// Whether connections and merges can use this vertex.
+    pub(super) fn connectable(&self) -> bool {
+        self.path_length > 0 && !self.densities.delta
+    }
+}
+
+impl Positioned for LightVertex {
+    fn position(&self) -> Vec3 {
+        self.position
+    }
+}
+
+/// The state of a sub-path while it is being traced.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SubPath {
+    pub(super) throughput: Rgb,
+    /// Segments so far, counting the one being traced.
+    pub(super) path_length: u32,
+    /// Started on a light at a finite distance (not a sun or the environment).
+    pub(super) finite_light: bool,
+    /// Every scattering so far was a delta event.
+    pub(super) specular: bool,
+    pub(super) sums: PartialSums,
+    /// Density and cosine of the direction just sampled, for the next vertex's record.
+    pub(super) pending_pdf_w: f32,
+    pub(super) pending_cos: f32,
+}
+
+/// The camera-side area density of the vertex before `joined` on its light sub-path (towards
+/// the source), from the solid-angle density `pdf_w` at `joined`; per solid angle when that
+/// vertex is a distant light's direction (`is_source` and the path starts at infinity).
+pub(super) fn toward_source_area(
+    pdf_w: f32,
+    joined: &SubPathDensities,
+    is_source: bool,
+    info: &LightPathInfo,
+) -> f32 {
+    if is_source && info.at_infinity {
+        pdf_w
+    } else {
+        pdf_w * joined.cos_prev / (joined.distance_prev * joined.distance_prev)
+    }
+}
+
+/// Sets the reverse densities of the view vertex before the last one, now that the last
+/// has sampled its next direction with reverse density `rev_w` (the pinhole x_0 cannot be
+/// sampled from the light: it keeps 0).
+pub(super) fn set_predecessor_rev(view: &mut [SubPathDensities], rev_w: f32) {
+    let n = view.len();
+    if n >= 3 {
+        let here = view[n - 1];
+        view[n - 2].rev_w = rev_w;
+        view[n - 2].rev_a = rev_w * here.cos_prev / (here.distance_prev * here.distance_prev);
+    }
+}
