@@ -35,10 +35,7 @@ pub const DEFAULT_SAMPLES: u32 = 4;
 /// Whether `algorithm` can give the layers of `aovs`: only merging algorithms have photons
 /// to probe.
 pub fn check(algorithm: Algorithm, aovs: &[Aov]) -> Result<(), String> {
-    let merges = matches!(
-        algorithm,
-        Algorithm::Ppm | Algorithm::Bpm | Algorithm::Vcm | Algorithm::Ovcm | Algorithm::VcmStar
-    );
+    let merges = algorithm.engine_mode().is_some_and(|mode| mode.merges());
     if aovs.is_empty() || merges {
         Ok(())
     } else {

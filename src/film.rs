@@ -2,8 +2,8 @@
 //!
 //! Each iteration contributes one *estimate* per pixel, made of a camera part (eye paths,
 //! connections, merges, already divided by that iteration's samples per pixel) and an optional
-//! splat part (light-tracing contributions that land on arbitrary pixels, collected in a
-//! [`SplatBuffer`] and already normalised by the integrator). The film keeps, per pixel and in
+//! splat part (light-tracing contributions that land on arbitrary pixels, gathered by the
+//! integrator into one image per iteration and already normalised). The film keeps, per pixel and in
 //! `f64`:
 //!
 //! * `sum` — the sum of the camera parts,
@@ -110,11 +110,6 @@ impl Film {
     /// Whether the film has no pixels.
     pub fn is_empty(&self) -> bool {
         self.sum.is_empty()
-    }
-
-    /// A zeroed splat buffer of this film's size.
-    pub fn splat_buffer(&self) -> SplatBuffer {
-        SplatBuffer::new(self.width, self.height)
     }
 
     /// Accumulates one iteration. Pixel `i`'s estimate is `estimates[i] + splats[i]`; the
@@ -344,100 +339,6 @@ impl Film {
     }
 }
 
-/// An `f32` RGB buffer of a film's size for one iteration's light-tracing splats. Worker chunks
-/// each fill their own buffer; the buffers are then reduced with [`SplatBuffer::add`] in a fixed
-/// order so that the result does not depend on scheduling.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SplatBuffer {
-    width: u32,
-    height: u32,
-    pixels: Vec<Rgb>,
-    ignored: u64,
-}
-
-impl SplatBuffer {
-    /// A zeroed buffer of `width × height` pixels.
-    pub fn new(width: u32, height: u32) -> SplatBuffer {
-        SplatBuffer {
-            width,
-            height,
-            pixels: vec![Rgb::ZERO; pixel_count(width, height)],
-            ignored: 0,
-        }
-    }
-
-    /// Width in pixels.
-    pub fn width(&self) -> u32 {
-        self.width
-    }
-
-    /// Height in pixels.
-    pub fn height(&self) -> u32 {
-        self.height
-    }
-
-    /// Adds `value` to the pixel containing raster point `(x, y)` (pixel `(i, j)` covers
-    /// `[i, i+1) × [j, j+1)`, y down). Points outside the raster or non-finite, and non-finite
-    /// values, are ignored; the latter two are counted in [`SplatBuffer::ignored_nonfinite`].
-    pub fn splat(&mut self, x: f32, y: f32, value: Rgb) {
-        if !x.is_finite() || !y.is_finite() || !value.is_finite() {
-            self.ignored += 1;
-            return;
-        }
-        let (fx, fy) = (x.floor(), y.floor());
-        if fx < 0.0 || fy < 0.0 || fx >= self.width as f32 || fy >= self.height as f32 {
-            return;
-        }
-        // In range, so the conversions are exact; `min` guards the f32 rounding of the bounds.
-        let i = (fx as u32).min(self.width - 1) as usize;
-        let j = (fy as u32).min(self.height - 1) as usize;
-        self.pixels[j * self.width as usize + i] += value;
-    }
-
-    /// Adds another buffer into this one, pixel by pixel.
-    ///
-    /// # Panics
-    ///
-    /// If the buffers differ in size (a caller bug).
-    pub fn add(&mut self, other: &SplatBuffer) {
-        assert!(
-            self.width == other.width && self.height == other.height,
-            "SplatBuffer::add: {}x{} += {}x{}",
-            self.width,
-            self.height,
-            other.width,
-            other.height
-        );
-        for (a, b) in self.pixels.iter_mut().zip(&other.pixels) {
-            *a += *b;
-        }
-        self.ignored += other.ignored;
-    }
-
-    /// Zeroes the buffer for reuse.
-    pub fn clear(&mut self) {
-        self.pixels.fill(Rgb::ZERO);
-        self.ignored = 0;
-    }
-
-    /// Multiplies every pixel by `factor` (e.g. `1 / light paths per iteration`).
-    pub fn scale(&mut self, factor: f32) {
-        for p in &mut self.pixels {
-            *p *= factor;
-        }
-    }
-
-    /// The pixels, row-major, row 0 at the top; pass to [`Film::add_iteration`].
-    pub fn as_slice(&self) -> &[Rgb] {
-        &self.pixels
-    }
-
-    /// Number of splats ignored because the point or the value was not finite.
-    pub fn ignored_nonfinite(&self) -> u64 {
-        self.ignored
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -561,39 +462,6 @@ mod tests {
     #[should_panic(expected = "estimates for a 2x2 film")]
     fn wrong_estimate_count_panics() {
         Film::new(2, 2).add_iteration(&[Rgb::ZERO; 3], None);
-    }
-
-    #[test]
-    fn splat_buffer_pixel_lookup_bounds_and_reduction() {
-        let mut s = SplatBuffer::new(3, 2);
-        s.splat(0.0, 0.0, Rgb::splat(1.0));
-        s.splat(2.99, 1.5, Rgb::splat(2.0)); // pixel (2, 1)
-        s.splat(1.5, 0.2, Rgb::splat(4.0)); // pixel (1, 0)
-                                            // Outside: negative (must not truncate to pixel 0), on the far edges, beyond.
-        s.splat(-0.5, 0.5, Rgb::splat(100.0));
-        s.splat(0.5, -0.01, Rgb::splat(100.0));
-        s.splat(3.0, 0.5, Rgb::splat(100.0));
-        s.splat(0.5, 2.0, Rgb::splat(100.0));
-        // Non-finite point or value.
-        s.splat(f32::NAN, 0.5, Rgb::splat(100.0));
-        s.splat(0.5, 0.5, rgb(f32::INFINITY, 0.0, 0.0));
-        assert_eq!(s.ignored_nonfinite(), 2);
-        let expect = [1.0, 4.0, 0.0, 0.0, 0.0, 2.0].map(Rgb::splat);
-        assert_eq!(s.as_slice(), &expect);
-
-        let mut total = SplatBuffer::new(3, 2);
-        total.add(&s);
-        total.add(&s);
-        assert_eq!(total.as_slice()[1], Rgb::splat(8.0));
-        assert_eq!(total.ignored_nonfinite(), 4);
-        total.scale(0.5);
-        assert_eq!(total.as_slice()[1], Rgb::splat(4.0));
-
-        let mut film = Film::new(3, 2);
-        film.add_iteration(&[Rgb::ZERO; 6], Some(total.as_slice()));
-        assert_eq!(film.mean()[5], Rgb::splat(2.0));
-        total.clear();
-        assert!(total.as_slice().iter().all(|p| *p == Rgb::ZERO));
     }
 
     #[test]

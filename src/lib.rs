@@ -2,13 +2,16 @@
 //!
 //! Data flows one way: `scene` (TOML + OBJ → [`scene::Scene`]) → integrators (paths, MIS
 //! weights) → [`film::Film`] → `image_io` (EXR + PNG). Traversal is Embree's, behind the only
-//! `unsafe` module, [`embree`].
+//! `unsafe` module, [`embree`]; everything else is compiled with `unsafe_code` denied.
+
+#![deny(unsafe_code)]
 
 pub mod aov;
 pub mod camera;
 pub mod checkpoint;
 pub mod colormap;
 pub mod compare;
+#[allow(unsafe_code)]
 pub mod embree;
 pub mod experiment;
 pub mod film;

@@ -1,5 +1,7 @@
 //! The `ovcm` command line: parses arguments, calls the library, reports errors.
 
+#![deny(unsafe_code)]
+
 use clap::{Args, Parser, Subcommand};
 use indicatif::ProgressBar;
 use ovcm::checkpoint::{self, CheckpointMeta};
@@ -247,10 +249,10 @@ struct HeuristicArgs {
     #[arg(long)]
     light_paths: Option<usize>,
     /// Initial merging radius, relative to the scene's bounding-sphere radius.
-    #[arg(long, default_value_t = 0.003)]
+    #[arg(long, default_value_t = ovcm::integrator::vcm::DEFAULT_RADIUS_FACTOR)]
     radius: f32,
     /// Radius reduction exponent α in (0, 1]: r_i = r0 (i + 1)^((α − 1)/2).
-    #[arg(long, default_value_t = 0.75)]
+    #[arg(long, default_value_t = ovcm::integrator::vcm::DEFAULT_RADIUS_ALPHA)]
     radius_alpha: f32,
     /// OVCM: the exponent c added to the footprint ratio's power (Eq. 10; 0 gives Eq. 4).
     #[arg(long, default_value_t = ovcm::footprint::DEFAULT_EXPONENT)]

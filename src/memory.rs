@@ -64,12 +64,9 @@ impl fmt::Display for MemoryEstimate {
 
 /// Whether an algorithm keeps light sub-path vertices, and whether it builds a photon map.
 fn light_vertex_use(algorithm: Algorithm) -> (bool, bool) {
-    match algorithm {
-        Algorithm::Pt => (false, false),
-        Algorithm::Lt | Algorithm::Bpt => (true, false),
-        // The photon-mapping family and whatever is added later: assume the most.
-        #[allow(unreachable_patterns)]
-        _ => (true, true),
+    match algorithm.engine_mode() {
+        None => (false, false),
+        Some(mode) => (true, mode.merges()),
     }
 }
 

@@ -3,6 +3,7 @@
 //! Every random stream is keyed by what it samples — (seed, iteration, stream kind, index,
 //! e.g. the pixel) — never by thread, so images do not depend on the number of threads.
 
+use crate::spectrum::{max_component, Rgb};
 use glam::{Vec2, Vec3};
 use rand_core::{RngCore, SeedableRng};
 use std::f32::consts::{FRAC_1_PI, PI};
@@ -52,6 +53,26 @@ impl Sampler {
     pub fn from_seed(seed: u64) -> Sampler {
         Sampler { rng: rand_pcg::Pcg32::seed_from_u64(seed) }
     }
+}
+
+/// Russian roulette starts at this path length (segments): short paths carry the most energy
+/// and are cheap, so they are never cut.
+pub const ROULETTE_START: u32 = 3;
+
+/// Russian roulette after a scattering with sample weight `weight` (f·|cos|/pdf) on a path of
+/// `path_length` segments: the survival probability if the path goes on (divide its
+/// throughput by it), `None` if it ends. From [`ROULETTE_START`] on, one number is drawn.
+///
+/// One rule for every sub-path, view or light: survival = min(1, the weight's largest
+/// channel), the vertex's own albedo estimate, so a path ends at the rate its energy decays.
+/// It does not look at the throughput so far: on a light sub-path that carries the light's
+/// power, whose scale is arbitrary.
+pub fn russian_roulette(path_length: u32, weight: Rgb, sampler: &mut Sampler) -> Option<f32> {
+    if path_length < ROULETTE_START {
+        return Some(1.0);
+    }
+    let survive = max_component(weight).min(1.0);
+    (sampler.next_f32() < survive).then_some(survive)
 }
 
 /// Cosine-weighted direction in the upper hemisphere (local frame, +z up); pdf = cos θ / π.
@@ -172,6 +193,24 @@ impl Distribution1D {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn russian_roulette_keeps_short_paths_and_survives_at_the_weights_rate() {
+        let mut s = Sampler::new(4, 0, Stream::Light, 0);
+        let mut untouched = Sampler::new(4, 0, Stream::Light, 0);
+        let weight = Rgb::new(0.25, 0.1, 0.05);
+        assert_eq!(russian_roulette(ROULETTE_START - 1, weight, &mut s), Some(1.0));
+        assert_eq!(s.next_f32(), untouched.next_f32(), "no number drawn before the start");
+        // White or brighter samples always survive.
+        assert_eq!(russian_roulette(ROULETTE_START, Rgb::splat(1.5), &mut s), Some(1.0));
+        let n = 40_000;
+        let kept: Vec<f32> =
+            (0..n).filter_map(|_| russian_roulette(ROULETTE_START, weight, &mut s)).collect();
+        assert!(kept.iter().all(|&p| p == 0.25), "the survival is the largest channel");
+        let rate = kept.len() as f64 / n as f64;
+        let se = (0.25f64 * 0.75 / n as f64).sqrt();
+        assert!((rate - 0.25).abs() < 4.0 * se, "survived {rate}, expected 0.25 ± {se}");
+    }
 
     #[test]
     fn streams_are_keyed_not_shared() {

@@ -103,18 +103,11 @@ pub fn check(settings: &RenderSettings) -> Result<(), String> {
 /// The integrator `settings.algorithm` names. Call [`check`] first: a combination it refuses
 /// falls back to the constant-cost VCM weights.
 pub fn build(settings: &RenderSettings, scene: &Scene) -> Box<dyn Integrator> {
-    let mode = match settings.algorithm {
-        Algorithm::Pt => {
-            return Box::new(pt::PathTracer {
-                max_depth: settings.max_depth,
-                path_length: settings.path_length,
-            })
-        }
-        Algorithm::Lt => vcm::Mode::LightTracing,
-        Algorithm::Bpt => vcm::Mode::Bpt,
-        Algorithm::Ppm => vcm::Mode::Ppm,
-        Algorithm::Bpm => vcm::Mode::Bpm,
-        Algorithm::Vcm | Algorithm::Ovcm | Algorithm::VcmStar => vcm::Mode::Vcm,
+    let Some(mode) = settings.algorithm.engine_mode() else {
+        return Box::new(pt::PathTracer {
+            max_depth: settings.max_depth,
+            path_length: settings.path_length,
+        });
     };
     let weighting = match settings.algorithm {
         Algorithm::Ovcm => {
@@ -172,6 +165,21 @@ impl Algorithm {
         Algorithm::Ovcm,
         Algorithm::VcmStar,
     ];
+}
+
+impl Algorithm {
+    /// The bidirectional engine's mode that runs this algorithm (`None`: path tracing, which
+    /// has an integrator of its own). OVCM and VCM* are VCM with other weights.
+    pub fn engine_mode(self) -> Option<vcm::Mode> {
+        Some(match self {
+            Algorithm::Pt => return None,
+            Algorithm::Lt => vcm::Mode::LightTracing,
+            Algorithm::Bpt => vcm::Mode::Bpt,
+            Algorithm::Ppm => vcm::Mode::Ppm,
+            Algorithm::Bpm => vcm::Mode::Bpm,
+            Algorithm::Vcm | Algorithm::Ovcm | Algorithm::VcmStar => vcm::Mode::Vcm,
+        })
+    }
 }
 
 impl fmt::Display for Algorithm {

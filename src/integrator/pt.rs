@@ -6,13 +6,9 @@ use super::{Integrator, IterationPass, RayCounts};
 use crate::camera::Camera;
 use crate::embree::Ray;
 use crate::material::{Bsdf, TransportMode};
-use crate::sampling::Sampler;
+use crate::sampling::{russian_roulette, Sampler};
 use crate::scene::{Scene, SurfaceHit};
-use crate::spectrum::{max_component, Rgb};
-
-/// Russian roulette starts at this path length (segments): short paths carry the most
-/// energy and are cheap, so they are never cut.
-const ROULETTE_START: u32 = 3;
+use crate::spectrum::Rgb;
 
 #[derive(Debug, Clone, Copy)]
 pub struct PathTracer {
@@ -140,15 +136,10 @@ impl PathTracer {
             if sample.pdf_w_fwd <= 0.0 {
                 break;
             }
-            throughput *= sample.f * (cos / sample.pdf_w_fwd);
-
-            if depth >= ROULETTE_START {
-                let survive = max_component(throughput).min(0.95);
-                if sampler.next_f32() >= survive {
-                    break;
-                }
-                throughput /= survive;
-            }
+            let weight = sample.f * (cos / sample.pdf_w_fwd);
+            throughput *= weight;
+            let Some(survive) = russian_roulette(depth, weight, sampler) else { break };
+            throughput /= survive;
             if !throughput.is_finite() || throughput == Rgb::ZERO {
                 break;
             }

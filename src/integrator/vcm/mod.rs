@@ -33,9 +33,9 @@ use crate::mis::vcm_sums::{self, PartialSums, VcmWeights};
 use crate::photon::density::PhotonDensity;
 use crate::photon::{KdTree, Positioned};
 use crate::profile::{self, Kind};
-use crate::sampling::{Sampler, Stream};
+use crate::sampling::{russian_roulette, Sampler, Stream};
 use crate::scene::{Scene, SurfaceHit};
-use crate::spectrum::{max_component, Rgb};
+use crate::spectrum::Rgb;
 use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
@@ -71,6 +71,35 @@ pub enum Mode {
     /// Connections and merges.
     Vcm,
 }
+
+/// What each mode enables: the one table the engine, the memory estimate and the `--aov`
+/// check read.
+impl Mode {
+    /// Only light sub-paths, splatted into the camera (s = 1).
+    pub fn light_traces_only(self) -> bool {
+        self == Mode::LightTracing
+    }
+
+    /// Connections: emitter hits, next-event estimation, light tracing and inner connections.
+    pub fn connects(self) -> bool {
+        matches!(self, Mode::Bpt | Mode::Vcm)
+    }
+
+    /// Merges with the iteration's photons (which then go into a kd-tree).
+    pub fn merges(self) -> bool {
+        matches!(self, Mode::Ppm | Mode::Bpm | Mode::Vcm)
+    }
+
+    /// Merges at the first non-delta view vertex only (progressive photon mapping).
+    pub fn merges_first_vertex_only(self) -> bool {
+        self == Mode::Ppm
+    }
+}
+
+/// Default initial merging radius, relative to the scene's bounding-sphere radius.
+pub const DEFAULT_RADIUS_FACTOR: f32 = 0.003;
+/// Default radius reduction exponent α of r_i = r0 (i + 1)^((α − 1)/2).
+pub const DEFAULT_RADIUS_ALPHA: f32 = 0.75;
 
 /// How the engine weighs its techniques (all balance heuristic, Eq. 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -116,8 +145,8 @@ impl VcmSettings {
             weighting: Weighting::Fast,
             max_depth,
             light_paths: None,
-            radius_factor: 0.003,
-            radius_alpha: 0.75,
+            radius_factor: DEFAULT_RADIUS_FACTOR,
+            radius_alpha: DEFAULT_RADIUS_ALPHA,
             technique: None,
             path_length: None,
             connection_packets: false,
@@ -143,9 +172,6 @@ fn is_positive(x: f32) -> bool {
     x > 0.0
 }
 
-/// Russian roulette starts at this many segments (as in the path tracer).
-const ROULETTE_START: u32 = 3;
-
 /// Light sub-paths are traced in chunks of this many, in parallel; results are concatenated
 /// in chunk order, so the vertex list does not depend on the number of threads.
 const LIGHT_CHUNK: usize = 256;
@@ -162,13 +188,10 @@ struct IterationConstants {
 
 impl Vcm {
     pub fn new(settings: VcmSettings, scene: &Scene) -> Vcm {
-        let (light_trace_only, use_vc, use_vm, ppm) = match settings.mode {
-            Mode::LightTracing => (true, false, false, false),
-            Mode::Ppm => (false, false, true, true),
-            Mode::Bpm => (false, false, true, false),
-            Mode::Bpt => (false, true, false, false),
-            Mode::Vcm => (false, true, true, false),
-        };
+        let mode = settings.mode;
+        let (light_trace_only, use_vc, use_vm) =
+            (mode.light_traces_only(), mode.connects(), mode.merges());
+        let ppm = mode.merges_first_vertex_only();
         let base_radius = settings.radius_factor * scene.bounds.radius;
         let techniques = TechniqueSet {
             connections: use_vc,
@@ -346,15 +369,7 @@ impl VcmPass<'_> {
         state.specular &= sample.delta;
         let weight = sample.f * (cos_out / sample.pdf_w_fwd);
         state.throughput *= weight;
-        // Russian roulette by the vertex's own albedo estimate (the sample weight), so that
-        // both sub-paths end at the rate their energy decays.
-        if state.path_length >= ROULETTE_START {
-            let survive = max_component(weight).min(1.0);
-            if sampler.next_f32() >= survive {
-                return None;
-            }
-            state.throughput /= survive;
-        }
+        state.throughput /= russian_roulette(state.path_length, weight, sampler)?;
         if !state.throughput.is_finite() || state.throughput == Rgb::ZERO {
             return None;
         }
