@@ -8,56 +8,57 @@ impl VcmPass<'_> {
     /// gives a merge there with the nearest photon (searched up to 64 merge radii away).
     pub(super) fn probe(
         &self,
-        mut ray: Ray,
+        ray: Ray,
         first: Option<SurfaceHit>,
         sampler: &mut Sampler,
     ) -> MergeProbe {
-        let mut probe = MergeProbe::default();
-        let Some(photons) = &self.photons else { return probe };
-        let Some(mut state) = self.view_start(&ray) else { return probe };
-        let mut view = vec![SubPathDensities { own_a: 1.0, ..SubPathDensities::default() }];
-        let mut hit = first;
-        while let Some(surface) = hit {
-            let wo = -ray.direction;
-            let cos_fix = surface.shading_normal.dot(wo).abs();
-            if cos_fix < 1e-7 || state.path_length > self.engine.settings.max_depth {
-                break;
-            }
-            let material = &self.scene.materials[surface.material as usize];
-            let bsdf = Bsdf::new(material, surface.shading_normal, surface.geometric_normal);
-            view.push(self.view_densities(&state, &surface, cos_fix, &bsdf));
-            if !bsdf.is_delta() {
-                let epsilon = match self.engine.settings.weighting {
-                    Weighting::Ovcm { epsilon, .. } => epsilon,
-                    _ => crate::footprint::DEFAULT_EPSILON,
-                };
-                let i = view.len() - 1;
-                let mut scratch = GeneralPath::default();
-                scratch.start_view(&view);
-                probe.view_footprint = Some(scratch.path.footprints(epsilon)[i].0);
-                let Some(photon) = nearest_photon(photons, surface.point, self.k.radius) else {
-                    break;
-                };
-                let eval = bsdf.eval(wo, photon.wo, TransportMode::Radiance);
-                let info = &self.paths[photon.path as usize];
-                let path = &self.light_vertices[info.start as usize..=photon.index as usize];
-                scratch.merge(&view, path, info, eval.pdf_w_fwd, eval.pdf_w_rev);
-                let photon_footprint = scratch.path.footprints(epsilon)[i].1;
-                scratch.reuse_factors(self);
-                let reuse = scratch.reuse[i] / self.k.light_path_count as f64;
-                probe.photon = Some((photon_footprint, reuse as f32));
-                break;
-            }
-            let Some((next, rev_w)) =
-                self.scatter(&bsdf, &surface, wo, &mut state, TransportMode::Radiance, sampler)
-            else {
-                break;
-            };
-            set_predecessor_rev(&mut view, rev_w);
-            ray = next;
-            hit = self.scene.intersect(&ray);
+        let Some(photons) = &self.photons else { return MergeProbe::default() };
+        let mut probe = Probe { photons, result: MergeProbe::default() };
+        let mut view = Vec::new();
+        let mut rays = RayCounts::default(); // the probe's rays are not the render's
+        self.walk_view_path(ray, first, sampler, &mut rays, Some(&mut view), &mut probe);
+        probe.result
+    }
+}
+
+/// The probe's visitor: passes delta vertices, reports at the first one that can merge.
+struct Probe<'p> {
+    photons: &'p KdTree<LightVertex>,
+    result: MergeProbe,
+}
+
+impl ViewVisitor for Probe<'_> {
+    fn vertex(
+        &mut self,
+        pass: &VcmPass,
+        at: &ViewVertex,
+        _: &mut Sampler,
+        _: &mut RayCounts,
+    ) -> bool {
+        if at.bsdf.is_delta() {
+            return true;
         }
-        probe
+        let epsilon = match pass.engine.settings.weighting {
+            Weighting::Ovcm { epsilon, .. } => epsilon,
+            _ => crate::footprint::DEFAULT_EPSILON,
+        };
+        let view = at.view;
+        let i = view.len() - 1;
+        let mut scratch = GeneralPath::default();
+        scratch.start_view(view);
+        self.result.view_footprint = Some(scratch.path.footprints(epsilon)[i].0);
+        let Some(photon) = nearest_photon(self.photons, at.surface.point, pass.k.radius) else {
+            return false;
+        };
+        let eval = at.bsdf.eval(at.wo, photon.wo, TransportMode::Radiance);
+        let info = &pass.paths[photon.path as usize];
+        let path = &pass.light_vertices[info.start as usize..=photon.index as usize];
+        scratch.merge(view, path, info, eval.pdf_w_fwd, eval.pdf_w_rev);
+        let photon_footprint = scratch.path.footprints(epsilon)[i].1;
+        scratch.reuse_factors(pass);
+        let reuse = scratch.reuse[i] / pass.k.light_path_count as f64;
+        self.result.photon = Some((photon_footprint, reuse as f32));
+        false
     }
 }
 

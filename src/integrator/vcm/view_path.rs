@@ -18,87 +18,84 @@ impl VcmPass<'_> {
         })
     }
 
-    pub(super) fn trace_view_path(
+    /// Walks the view sub-path of camera ray `ray` (whose first hit is `first`), telling
+    /// `visitor` about every vertex, and about the escape if the path leaves the scene. With
+    /// `view` given, the sub-path's densities x_0 … are kept in it for the general evaluator.
+    /// The walk ends when the visitor says so, at the max depth, or when sampling fails.
+    pub(super) fn walk_view_path(
         &self,
         mut ray: Ray,
         first: Option<SurfaceHit>,
         sampler: &mut Sampler,
-        pixel: usize,
         rays: &mut RayCounts,
-    ) -> Rgb {
-        let engine = self.engine;
-        let max_depth = engine.settings.max_depth;
-        let Some(mut state) = self.view_start(&ray) else { return Rgb::ZERO };
-        // The general evaluator walks whole paths: keep the view sub-path's densities, in
-        // buffers that stay with the thread (no allocation per path).
-        let general = self.general();
-        let (mut view, mut scratch) = if general {
-            VIEW_BUFFERS.with(|b| b.take())
-        } else {
-            (Vec::new(), GeneralPath::default())
-        };
-        view.clear();
-        if general {
+        mut view: Option<&mut Vec<SubPathDensities>>,
+        visitor: &mut impl ViewVisitor,
+    ) {
+        let max_depth = self.engine.settings.max_depth;
+        let Some(mut state) = self.view_start(&ray) else { return };
+        if let Some(view) = view.as_deref_mut() {
+            view.clear();
             view.push(SubPathDensities { own_a: 1.0, ..SubPathDensities::default() });
         }
-        let light_path = pixel % self.paths.len().max(1);
-        let mut color = Rgb::ZERO;
         let mut hit = first;
         loop {
             let Some(surface) = hit else {
-                if self.keeps(state.path_length + 1, 0) {
-                    let env = self.environment_radiance(&state, &ray, &view, &mut scratch);
-                    color += state.throughput * env;
-                }
-                break;
+                visitor.escaped(self, &state, &ray, view.as_deref().map_or(&[], |v| v));
+                return;
             };
             let wo = -ray.direction;
             let cos_fix = surface.shading_normal.dot(wo).abs();
             if cos_fix < 1e-7 {
-                break;
+                return;
             }
             state.sums.after_hit(Some(surface.distance), cos_fix);
             let material = &self.scene.materials[surface.material as usize];
             let bsdf = Bsdf::new(material, surface.shading_normal, surface.geometric_normal);
-            if general {
+            if let Some(view) = view.as_deref_mut() {
                 view.push(self.view_densities(&state, &surface, cos_fix, &bsdf));
             }
-            let ctx = ViewVertex { state: &state, surface: &surface, bsdf: &bsdf, wo, view: &view };
-
-            let s = state.path_length + 1;
-            if let Some(light) = surface.light.filter(|_| self.keeps(s, 0)) {
-                color += state.throughput * self.emitter_radiance(&ctx, light, &mut scratch);
-            }
-            if state.path_length >= max_depth {
-                break;
-            }
-            if !bsdf.is_delta() {
-                if engine.use_vc {
-                    let direct = self.next_event(&ctx, sampler, rays, &mut scratch);
-                    if self.keeps(s, 1) {
-                        color += state.throughput * direct;
-                    }
-                    color += state.throughput * self.connect(&ctx, light_path, rays, &mut scratch);
-                }
-                if engine.use_vm && engine.settings.technique.is_none() {
-                    color += state.throughput * self.merge(&ctx, &mut scratch);
-                    if engine.ppm {
-                        break;
-                    }
-                }
+            let densities = view.as_deref().map_or(&[][..], |v| &v[..]);
+            let at =
+                ViewVertex { state: &state, surface: &surface, bsdf: &bsdf, wo, view: densities };
+            if !visitor.vertex(self, &at, sampler, rays) || state.path_length >= max_depth {
+                return;
             }
             let Some((next, rev_w)) =
                 self.scatter(&bsdf, &surface, wo, &mut state, TransportMode::Radiance, sampler)
             else {
-                break;
+                return;
             };
-            if general {
-                set_predecessor_rev(&mut view, rev_w);
+            if let Some(view) = view.as_deref_mut() {
+                set_predecessor_rev(view, rev_w);
             }
             ray = next;
             rays.bounce += 1;
             hit = self.scene.intersect(&ray);
         }
+    }
+
+    /// The radiance estimate of a camera ray: every enabled technique at every vertex of its
+    /// view sub-path.
+    pub(super) fn trace_view_path(
+        &self,
+        ray: Ray,
+        first: Option<SurfaceHit>,
+        sampler: &mut Sampler,
+        pixel: usize,
+        rays: &mut RayCounts,
+    ) -> Rgb {
+        // The general evaluator walks whole paths: keep the view sub-path's densities, in
+        // buffers that stay with the thread (no allocation per path).
+        let general = self.general();
+        let (mut view, scratch) = if general {
+            VIEW_BUFFERS.with(|b| b.take())
+        } else {
+            (Vec::new(), GeneralPath::default())
+        };
+        let light_path = pixel % self.paths.len().max(1);
+        let mut estimate = Estimate { light_path, color: Rgb::ZERO, scratch };
+        self.walk_view_path(ray, first, sampler, rays, general.then_some(&mut view), &mut estimate);
+        let Estimate { color, scratch, .. } = estimate;
         if general {
             VIEW_BUFFERS.with(|b| b.set((view, scratch)));
         }
@@ -134,6 +131,86 @@ thread_local! {
     /// The general evaluator's per-thread buffers for view sub-paths.
     static VIEW_BUFFERS: std::cell::Cell<(Vec<SubPathDensities>, GeneralPath)> =
         std::cell::Cell::new((Vec::new(), GeneralPath::default()));
+}
+
+/// What a walk along a view sub-path does at its vertices ([`VcmPass::walk_view_path`]).
+pub(super) trait ViewVisitor {
+    /// At vertex `at`, before the next direction is sampled; `false` ends the walk.
+    fn vertex(
+        &mut self,
+        pass: &VcmPass,
+        at: &ViewVertex,
+        sampler: &mut Sampler,
+        rays: &mut RayCounts,
+    ) -> bool;
+
+    /// The path left the scene along `escaped` (`view`: its densities, if kept).
+    fn escaped(
+        &mut self,
+        _pass: &VcmPass,
+        _state: &SubPath,
+        _escaped: &Ray,
+        _view: &[SubPathDensities],
+    ) {
+    }
+}
+
+/// The render's visitor: sums every enabled technique's weighted contribution.
+struct Estimate {
+    /// The light sub-path this pixel connects to.
+    light_path: usize,
+    color: Rgb,
+    scratch: GeneralPath,
+}
+
+impl ViewVisitor for Estimate {
+    fn vertex(
+        &mut self,
+        pass: &VcmPass,
+        at: &ViewVertex,
+        sampler: &mut Sampler,
+        rays: &mut RayCounts,
+    ) -> bool {
+        let engine = pass.engine;
+        let (state, scratch) = (at.state, &mut self.scratch);
+        let s = state.path_length + 1;
+        if let Some(light) = at.surface.light.filter(|_| pass.keeps(s, 0)) {
+            self.color += state.throughput * pass.emitter_radiance(at, light, scratch);
+        }
+        if state.path_length >= engine.settings.max_depth {
+            return false;
+        }
+        if at.bsdf.is_delta() {
+            return true;
+        }
+        if engine.use_vc {
+            let direct = pass.next_event(at, sampler, rays, scratch);
+            if pass.keeps(s, 1) {
+                self.color += state.throughput * direct;
+            }
+            self.color += state.throughput * pass.connect(at, self.light_path, rays, scratch);
+        }
+        if engine.use_vm && engine.settings.technique.is_none() {
+            self.color += state.throughput * pass.merge(at, scratch);
+            if engine.ppm {
+                return false;
+            }
+        }
+        true
+    }
+
+    fn escaped(
+        &mut self,
+        pass: &VcmPass,
+        state: &SubPath,
+        escaped: &Ray,
+        view: &[SubPathDensities],
+    ) {
+        if pass.keeps(state.path_length + 1, 0) {
+            let env = pass.environment_radiance(state, escaped, view, &mut self.scratch);
+            self.color += state.throughput * env;
+        }
+    }
 }
 
 /// A view sub-path vertex while its techniques are evaluated.
