@@ -37,6 +37,14 @@ impl Footprint {
         Footprint { sqrt_area: self.sqrt_area + sqrt_solid_angle * distance, sqrt_solid_angle }
     }
 
+    /// The footprint after its first "segment" from a distant light's emission disk: a
+    /// parallel beam, whose width does not grow with the arbitrary distance from the disk, so
+    /// √A stays the disk's; the direction's density `pdf_w` (`None`: a sun's delta) adds its
+    /// solid angle, which spreads the footprint from the first bounce on.
+    pub fn extend_parallel(self, pdf_w: Option<f32>, epsilon: f32) -> Footprint {
+        Footprint { sqrt_area: self.sqrt_area, ..self.extend(pdf_w, 0.0, epsilon) }
+    }
+
     /// Eq. 7: the footprint area, `source_probability` being p0.
     pub fn area(self, source_probability: f32) -> f32 {
         self.sqrt_area * self.sqrt_area / source_probability
@@ -93,6 +101,11 @@ mod tests {
         assert!((f3.area(0.5) - f3.sqrt_area * f3.sqrt_area * 2.0).abs() < 1e-4);
         // A pinhole starts with no area.
         assert_eq!(Footprint::start(0.0).sqrt_area, 0.0);
+        // A parallel beam keeps its width and gathers the direction's solid angle.
+        let beam = f0.extend_parallel(Some(0.25), eps);
+        assert_eq!(beam.sqrt_area, f0.sqrt_area);
+        assert!((beam.sqrt_solid_angle - 1.0 / (0.25f32 + eps).sqrt()).abs() < 1e-6);
+        assert_eq!(f0.extend_parallel(None, eps), f0, "a sun adds nothing");
     }
 
     #[test]

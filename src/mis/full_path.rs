@@ -96,6 +96,9 @@ pub struct FullPath {
     pub light_area: f32,
     /// Probability of having selected this light (p0 of Eq. 7 on the light side).
     pub light_selection: f32,
+    /// x_k is a distant light's emission disk (a sun, the environment): its first segment
+    /// is a parallel beam, which does not spread the light footprint over its length.
+    pub light_at_infinity: bool,
 }
 
 impl FullPath {
@@ -126,6 +129,17 @@ impl FullPath {
             .chain((1..k).map(|i| Technique::Merge { i }))
     }
 
+    /// The light footprint `g` at x_{i+1} grown into x_i (Eqs. 5–6, towards the camera).
+    fn light_footprint_step(&self, g: Footprint, i: usize, epsilon: f32) -> Footprint {
+        let v = &self.vertices;
+        let pdf = light_side_pdf(v, i);
+        if self.light_at_infinity && i + 1 == self.segments() {
+            g.extend_parallel(pdf, epsilon)
+        } else {
+            g.extend(pdf, v[i + 1].distance_prev, epsilon)
+        }
+    }
+
     /// Footprint areas (A_X, A_Y) at every vertex: the view sub-path's from the camera
     /// (Eqs. 5–7 with p0 = 1) and the light sub-path's from the light, as if the path had been
     /// split there. One forward and one backward pass: linear in k.
@@ -142,7 +156,7 @@ impl FullPath {
         let mut g = Footprint::start(self.light_area);
         light[k] = g.area(self.light_selection);
         for i in (0..k).rev() {
-            g = g.extend(light_side_pdf(v, i), v[i + 1].distance_prev, epsilon);
+            g = self.light_footprint_step(g, i, epsilon);
             light[i] = g.area(self.light_selection);
         }
         view.into_iter().zip(light).collect()
@@ -196,7 +210,7 @@ impl FullPath {
             suffix[s] = suffix[s + 1] * v[s].pdf_light_a;
             if let Reuse::Ovcm { epsilon, .. } = reuse {
                 if s < k {
-                    g = g.extend(light_side_pdf(v, s), v[s + 1].distance_prev, epsilon);
+                    g = self.light_footprint_step(g, s, epsilon);
                     light_area[s] = g.area(self.light_selection) as f64;
                 }
             }
@@ -255,21 +269,23 @@ impl FullPath {
     }
 
     /// VCM*'s reuse factors: with E_i = π r² ρ(x_i) the expected photons in the merge disc
-    /// and d_i = 1 / max(1, E_i), n_i = nΦ d_i m / Σ_j d_j over the m interior vertices, so
-    /// that the mean of n_i stays nΦ (ovcm-math.md, "VCM*").
+    /// and d_i = 1 / max(1, E_i), n_i = nΦ d_i m / Σ_j d_j over the m *mergeable* interior
+    /// vertices (non-delta: mirrors and glass store no photons and cannot merge, so they take
+    /// no part in the normalisation), so that the mean of n_i over the vertices that can merge
+    /// stays nΦ (ovcm-math.md, "VCM*"). Delta vertices keep nΦ; no technique uses theirs.
     pub fn vcm_star_reuse(&self, light_paths: f32, merge_area: f32, out: &mut Vec<f64>) {
         let k = self.segments();
         out.clear();
         out.resize(k + 1, light_paths as f64);
-        if k < 2 {
+        let v = &self.vertices;
+        let d = |i: usize| 1.0 / (merge_area as f64 * v[i].photon_density as f64).max(1.0);
+        let mergeable = || (1..k).filter(|&i| !v[i].delta);
+        let (sum, m) = mergeable().fold((0.0, 0.0), |(sum, m), i| (sum + d(i), m + 1.0));
+        if m == 0.0 {
             return;
         }
-        let d =
-            |i: usize| 1.0 / (merge_area as f64 * self.vertices[i].photon_density as f64).max(1.0);
-        let sum: f64 = (1..k).map(d).sum();
-        let m = (k - 1) as f64;
-        for (i, n) in out.iter_mut().enumerate().take(k).skip(1) {
-            *n = light_paths as f64 * d(i) * m / sum;
+        for i in mergeable() {
+            out[i] = light_paths as f64 * d(i) * m / sum;
         }
     }
 
@@ -288,7 +304,7 @@ impl FullPath {
         }
         let mut g = Footprint::start(self.light_area);
         for i in (1..k).rev() {
-            g = g.extend(light_side_pdf(v, i), v[i + 1].distance_prev, epsilon);
+            g = self.light_footprint_step(g, i, epsilon);
             out[i] = if v[i].delta {
                 1.0
             } else {
@@ -328,7 +344,13 @@ mod tests {
                 photon_density: (1e3 * r()) as f32,
             })
             .collect();
-        FullPath { vertices, light_hittable: r() < 0.7, light_area: 0.5, light_selection: 0.6 }
+        FullPath {
+            vertices,
+            light_hittable: r() < 0.7,
+            light_area: 0.5,
+            light_selection: 0.6,
+            light_at_infinity: false,
+        }
     }
 
     /// Every technique's density by explicit products, O(k²): the reference.
@@ -421,6 +443,68 @@ mod tests {
         assert_eq!(fp[0].0, 0.0, "the pinhole has no area");
         assert!((fp[3].1 - 0.5 / 0.6).abs() < 1e-6, "the light's own footprint is A / p0");
     }
+
+    #[test]
+    fn a_distant_lights_footprint_starts_with_its_disk_whatever_the_disk_distance() {
+        // Camera → two diffuse vertices → an environment's emission disk (x_3). The beam is
+        // parallel: at the first hit A_Y is the disk's area / p0 for any distance to the disk;
+        // the environment's direction density spreads it from the first bounce on.
+        let eps = 1e-2;
+        let env_pdf_w = 1.0 / (4.0 * std::f32::consts::PI);
+        let mut sampler = Sampler::from_seed(8);
+        let mut path = random_path(&mut sampler, 3, false);
+        path.light_at_infinity = true;
+        path.vertices[2].pdf_light_w = env_pdf_w;
+        let mut at_bounce = Vec::new();
+        for disk_distance in [1.0, 37.0, 1e4] {
+            path.vertices[3].distance_prev = disk_distance;
+            let fp = path.footprints(eps);
+            let expected = 0.5 / 0.6;
+            assert!((fp[2].1 - expected).abs() < 1e-6 * expected, "{disk_distance}: {}", fp[2].1);
+            at_bounce.push(fp[1].1);
+            // The fused walk and the per-vertex reuse factors use the same footprints.
+            let mut reuse = Vec::new();
+            path.ovcm_reuse(1e4, 0.5, eps, &mut reuse);
+            let (ax, ay) = (fp[2].0, fp[2].1);
+            assert!((reuse[2] - reuse_factor(ax, ay, 1e4, 0.5) as f64).abs() < 1e-6 * reuse[2]);
+        }
+        assert!(at_bounce.iter().all(|&a| a == at_bounce[0]), "{at_bounce:?}");
+        let v = &path.vertices;
+        let omega = 1.0 / (env_pdf_w + eps).sqrt() + 1.0 / (v[1].pdf_light_w + eps).sqrt();
+        let sqrt_area = 0.5f32.sqrt() + omega * v[2].distance_prev;
+        let expected = sqrt_area * sqrt_area / 0.6;
+        assert!(
+            (at_bounce[0] - expected).abs() < 1e-5 * expected,
+            "{} vs {expected}",
+            at_bounce[0]
+        );
+    }
+
+    #[test]
+    fn vcm_star_normalises_over_the_vertices_that_can_merge() {
+        // Camera → mirror → diffuse → glass → light: only x_2 can merge, so its n is nΦ
+        // whatever its photon density (the delta vertices store no photons).
+        let mut sampler = Sampler::from_seed(9);
+        let mut path = random_path(&mut sampler, 4, false);
+        path.vertices[1].delta = true;
+        path.vertices[3].delta = true;
+        let (n_phi, merge_area) = (4096.0f32, 1e-4f32);
+        for density in [10.0f32, 1e4, 1e6] {
+            path.vertices[2].photon_density = density;
+            let mut reuse = Vec::new();
+            path.vcm_star_reuse(n_phi, merge_area, &mut reuse);
+            assert_eq!(reuse[2], n_phi as f64, "photon density {density}");
+        }
+        // Two mergeable vertices still share nΦ in proportion to their d_i.
+        path.vertices[3].delta = false;
+        path.vertices[2].photon_density = 1e6; // E = 100: d = 0.01
+        path.vertices[3].photon_density = 1e3; // E = 0.1: d = 1
+        let mut reuse = Vec::new();
+        path.vcm_star_reuse(n_phi, merge_area, &mut reuse);
+        let sum = 0.01 + 1.0;
+        assert!((reuse[2] - n_phi as f64 * 0.01 * 2.0 / sum).abs() < 1e-6 * reuse[2]);
+        assert!((reuse[3] - n_phi as f64 * 2.0 / sum).abs() < 1e-6 * reuse[3]);
+    }
 }
 
 #[cfg(test)]
@@ -446,8 +530,13 @@ mod reuse_tests {
                     photon_density: 1e4 * s.next_f32(),
                 })
                 .collect();
-            let path =
-                FullPath { vertices, light_hittable: true, light_area: 0.3, light_selection: 0.5 };
+            let path = FullPath {
+                vertices,
+                light_hittable: true,
+                light_area: 0.3,
+                light_selection: 0.5,
+                light_at_infinity: false,
+            };
             let mut reuse = Vec::new();
             for heuristic in 0..3 {
                 match heuristic {
@@ -481,7 +570,8 @@ mod reuse_tests {
         let mut checked = 0;
         for trial in 0..300 {
             let k = 2 + trial % 9;
-            let path = random_path(&mut sampler, k, trial % 2 == 1);
+            let mut path = random_path(&mut sampler, k, trial % 2 == 1);
+            path.light_at_infinity = trial % 4 >= 2;
             path.ovcm_reuse(4096.0, c, epsilon, &mut reuse);
             for t in path.techniques() {
                 let fused = path.balance_weight_with(

@@ -252,6 +252,7 @@ mod tests {
                 light_hittable: true,
                 light_area: 1.0 / self.pdf_pos,
                 light_selection: self.pick,
+                light_at_infinity: false,
             }
         }
 

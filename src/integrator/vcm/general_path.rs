@@ -38,13 +38,16 @@ impl GeneralPath {
             let distance = light.get(m + 1).map_or(0.0, |next| next.densities.distance_prev);
             self.path.vertices.push(light[m].densities.as_light_vertex(distance));
         }
-        self.set_light(info.light_area, info.selection, info.hittable);
+        self.set_light(info.light_area, info.selection, info.hittable, info.at_infinity);
     }
 
-    pub(super) fn set_light(&mut self, area: f32, selection: f32, hittable: bool) {
+    /// The light source's properties: its area (the light footprint's start), selection
+    /// probability, whether view sub-paths can hit it, whether it is a distant light's disk.
+    pub(super) fn set_light(&mut self, area: f32, selection: f32, hittable: bool, distant: bool) {
         self.path.light_area = area;
         self.path.light_selection = selection;
         self.path.light_hittable = hittable;
+        self.path.light_at_infinity = distant;
     }
 
     /// Sets vertex `i`'s light-side density from a solid-angle density at its successor:
@@ -79,7 +82,7 @@ impl GeneralPath {
         v.pdf_light_a = (pick * pdf_pos) as f64;
         v.delta = false; // a light source point, whatever its surface's BSDF
         self.set_light_side(k - 1, pdf_dir, last.cos_prev, last.distance_prev);
-        self.set_light(1.0 / pdf_pos, pick, true);
+        self.set_light(1.0 / pdf_pos, pick, true, false);
     }
 
     /// t = 1: next-event estimation from the last view vertex.
@@ -111,7 +114,7 @@ impl GeneralPath {
         self.set_light_side(k - 2, bsdf_rev_w, here.cos_prev, here.distance_prev);
         let surface = matches!(light, Light::Triangle(_) | Light::Sphere(_));
         let area = if surface { 1.0 / ls.emission_pdf_a } else { 0.0 };
-        self.set_light(area, pick, surface);
+        self.set_light(area, pick, surface, false);
     }
 
     /// x_k is a distant light's direction, reached from the last view vertex x_{k−1}
@@ -140,7 +143,7 @@ impl GeneralPath {
         v.pdf_light_a = (end.pdf_pos * cos) as f64;
         // A sun's direction is a delta: an infinite density, no solid angle in the footprint.
         v.pdf_light_w = if end.delta_direction { f32::INFINITY } else { end.pdf_dir };
-        self.set_light(1.0 / end.pdf_pos, end.pick, !end.delta_direction);
+        self.set_light(1.0 / end.pdf_pos, end.pick, !end.delta_direction, true);
     }
 
     /// t = 0 on a distant light: the view sub-path `view` escaped to the environment.
