@@ -25,7 +25,10 @@ pub enum Aov {
     /// `footprint.photon`: the nearest photon's light footprint A_Y there (Eq. 7 areas).
     Footprint,
     /// `reuse.Y`: the effective reuse factor of a merge there with the nearest photon,
-    /// divided by nΦ (1: plain VCM; towards 1/nΦ: OVCM moves weight away from merging).
+    /// divided by nΦ (1: plain VCM; towards 1/nΦ: OVCM moves weight away from merging);
+    /// over the whole view sub-path, `reuse.min`: the smallest such factor among its vertices
+    /// that can merge, and `reuse.mean`: the mean factor of the merges the render makes along
+    /// it, weighted by their contributions (where OVCM acts: deeper vertices, not the first).
     Reuse,
 }
 
@@ -62,18 +65,23 @@ pub fn render_aovs(
     let mut rays = RayCounts::default();
     let pass = integrator.begin_iteration(scene, &camera, settings.seed, 0, &mut rays);
     let width = settings.width as usize;
-    let probe_pixel = |pixel: usize| -> [(f64, u32); 3] {
+    // Per pixel: (sum, count) of the per-probe values of footprint.view, footprint.photon,
+    // reuse.Y and reuse.min, then (Σ c·n/nΦ, Σ c) of reuse.mean over all the probes' merges.
+    let probe_pixel = |pixel: usize| -> ([(f64, u32); 4], (f64, f64)) {
         let (x, y) = ((pixel % width) as f32, (pixel / width) as f32);
-        let mut sums = [(0.0f64, 0u32); 3];
+        let mut sums = [(0.0f64, 0u32); 4];
+        let mut merges = (0.0f64, 0.0f64);
         for s in 0..samples.max(1) {
             // A stream of its own, so the probes do not replay the render's camera samples.
             let index = pixel as u64 * u64::from(samples.max(1)) + u64::from(s);
             let mut sampler = Sampler::new(settings.seed, u64::MAX, Stream::Camera, index);
             let ray: Ray = camera.generate_ray(Vec2::new(x, y) + sampler.next_2d());
             let first = scene.intersect(&ray);
-            let MergeProbe { view_footprint, photon } =
+            let MergeProbe { view_footprint, photon, path_min_reuse, merge_reuse } =
                 pass.merge_probe(ray, first, &mut sampler).unwrap_or_default();
-            let values = [view_footprint, photon.map(|p| p.0), photon.map(|p| p.1)];
+            let values = [view_footprint, photon.map(|p| p.0), photon.map(|p| p.1), path_min_reuse];
+            merges.0 += merge_reuse.0;
+            merges.1 += merge_reuse.1;
             for (sum, value) in sums.iter_mut().zip(values) {
                 if let Some(v) = value.filter(|v| v.is_finite()) {
                     sum.0 += f64::from(v);
@@ -81,15 +89,22 @@ pub fn render_aovs(
                 }
             }
         }
-        sums
+        (sums, merges)
     };
-    let pixels: Vec<[(f64, u32); 3]> =
+    let pixels: Vec<([(f64, u32); 4], (f64, f64))> =
         (0..camera.pixel_count()).into_par_iter().map(probe_pixel).collect();
     let layer = |k: usize, name: &str| ExtraChannel {
         name: name.to_string(),
         values: pixels
             .iter()
-            .map(|p| if p[k].1 == 0 { 0.0 } else { (p[k].0 / f64::from(p[k].1)) as f32 })
+            .map(|(p, _)| if p[k].1 == 0 { 0.0 } else { (p[k].0 / f64::from(p[k].1)) as f32 })
+            .collect(),
+    };
+    let weighted_mean = ExtraChannel {
+        name: "reuse.mean".to_string(),
+        values: pixels
+            .iter()
+            .map(|&(_, (sum, total))| if total > 0.0 { (sum / total) as f32 } else { 0.0 })
             .collect(),
     };
     let mut out = Vec::new();
@@ -99,6 +114,8 @@ pub fn render_aovs(
     }
     if aovs.contains(&Aov::Reuse) {
         out.push(layer(2, "reuse.Y"));
+        out.push(layer(3, "reuse.min"));
+        out.push(weighted_mean);
     }
     Ok(out)
 }

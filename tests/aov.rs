@@ -105,9 +105,13 @@ fn plain_vcm_reuses_every_photon_fully() {
     let device = Device::new().unwrap();
     let scene = plane_scene(&device);
     let layers = layers(&scene, Algorithm::Vcm, &[Aov::Reuse]);
-    let reuse = channel(&layers, "reuse.Y");
-    assert!(reuse.iter().filter(|&&r| r != 0.0).count() > reuse.len() / 2);
-    assert!(reuse.iter().all(|&r| r == 0.0 || (r - 1.0).abs() < 1e-6), "{reuse:?}");
+    for name in ["reuse.Y", "reuse.min", "reuse.mean"] {
+        let reuse = channel(&layers, name);
+        // Merges within the radius are rarer than a nearest photon: fewer reuse.mean pixels.
+        let least = if name == "reuse.mean" { 1 } else { reuse.len() / 2 };
+        assert!(reuse.iter().filter(|&&r| r != 0.0).count() >= least, "{name}");
+        assert!(reuse.iter().all(|&r| r == 0.0 || (r - 1.0).abs() < 1e-6), "{name}: {reuse:?}");
+    }
     assert!(layers.iter().all(|c| !c.name.starts_with("footprint")), "only the asked layers");
 }
 
@@ -131,7 +135,7 @@ fn cli_writes_the_layers_into_the_exr() {
     let image = exr::prelude::read_all_flat_layers_from_file(&out).unwrap();
     let names: Vec<String> =
         image.layer_data[0].channel_data.list.iter().map(|c| c.name.to_string()).collect();
-    for name in ["R", "G", "B", "footprint.view", "footprint.photon", "reuse.Y"] {
+    for name in ["R", "G", "B", "footprint.view", "footprint.photon", "reuse.Y", "reuse.min"] {
         assert!(names.iter().any(|n| n == name), "{name} missing from {names:?}");
     }
     let bad = Command::new(env!("CARGO_BIN_EXE_ovcm"))
@@ -142,4 +146,55 @@ fn cli_writes_the_layers_into_the_exr() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--aov needs an algorithm that merges"));
     assert!(!dir.path().join("b.exr").exists());
+}
+
+#[test]
+fn the_whole_path_layers_show_where_ovcm_acts() {
+    // veach-bidir, the chapter's scene: at a pixel's first vertex a pixel's footprint is tiny
+    // next to the light's, so reuse.Y is about 1 nearly everywhere; deeper vertices, after
+    // bounces that widen the view footprint, are where OVCM counts merges fewer times.
+    let device = Device::new().unwrap();
+    let path = ovcm::scene::bundled::resolve_scene(Some("veach-bidir")).unwrap();
+    let mut data = ovcm::scene::loader::load_scene(&path).unwrap();
+    data.camera.width = SIZE;
+    data.camera.height = SIZE;
+    let max_depth = data.max_depth;
+    let scene = Scene::new(&device, data).unwrap();
+    let mut settings = RenderSettings::new(Algorithm::Ovcm, SIZE, SIZE, Budget::Samples(1));
+    settings.max_depth = max_depth;
+    // Enough photons, in a large enough radius, that most pixels' paths make merges.
+    settings.light_paths = Some(16384);
+    settings.radius = 0.01;
+    let integrator = integrator::build(&settings, &scene);
+    let layers =
+        aov::render_aovs(&scene, &settings, integrator.as_ref(), &[Aov::Reuse], 2).expect("layers");
+    let (first, min, mean) = (
+        channel(&layers, "reuse.Y"),
+        channel(&layers, "reuse.min"),
+        channel(&layers, "reuse.mean"),
+    );
+    let n = first.len();
+    let light_paths = 16384.0f32;
+    for name in ["reuse.Y", "reuse.min", "reuse.mean"] {
+        let values = channel(&layers, name);
+        assert!(values.iter().filter(|&&r| r > 0.0).count() > n / 2, "{name}: mostly empty");
+        let in_range = |r: f32| r == 0.0 || (r >= 1.0 / light_paths - 1e-6 && r <= 1.0 + 1e-6);
+        assert!(values.iter().all(|&r| in_range(r)), "{name} outside [1/nΦ, 1]: {values:?}");
+    }
+    // The minimum over a path includes its first vertex: never above reuse.Y where both are
+    // set (every probe finds a photon in this closed room, so they average the same probes).
+    for i in 0..n {
+        if first[i] > 0.0 && min[i] > 0.0 {
+            assert!(min[i] <= first[i] + 1e-5, "pixel {i}: min {} > first {}", min[i], first[i]);
+        }
+    }
+    let mean_of = |v: &[f32]| v.iter().map(|&r| f64::from(r)).sum::<f64>() / n as f64;
+    let (first_mean, min_mean) = (mean_of(first), mean_of(min));
+    eprintln!("means: reuse.Y {first_mean}, reuse.min {min_mean}, reuse.mean {}", mean_of(mean));
+    assert!(first_mean > 0.9, "reuse.Y is about 1 at first vertices ({first_mean})");
+    assert!(
+        min_mean < 0.5 * first_mean,
+        "deeper vertices must show OVCM's lower reuse: min {min_mean} vs first {first_mean}"
+    );
+    assert!(mean.iter().zip(min).all(|(&m, &lo)| m == 0.0 || m >= lo - 1e-5 || lo == 0.0));
 }

@@ -78,6 +78,13 @@ pub struct MergeProbe {
     /// The nearest photon's light footprint A_Y there, and the effective reuse factor the
     /// heuristic gives that merge divided by nΦ (1 for plain VCM); `None` without a photon.
     pub photon: Option<(f32, f32)>,
+    /// Over the whole view sub-path: the smallest n_i / nΦ of a merge with the nearest photon
+    /// at each vertex that can merge; `None` if no vertex found a photon.
+    pub path_min_reuse: Option<f32>,
+    /// Over the merges the render makes along the whole view sub-path (every photon within
+    /// the radius of every vertex that can merge): Σ c·n_i/nΦ and Σ c, c the merge's weighted
+    /// contribution to the pixel (channel mean), for the contribution-weighted mean of n_i/nΦ.
+    pub merge_reuse: (f64, f64),
 }
 
 /// Whether `settings` can render `scene`; the message says why not.

@@ -1,11 +1,13 @@
-//! The `--aov` probe: what the merging heuristic sees at the first vertex that can merge.
+//! The `--aov` probe: what the merging heuristic sees along a view sub-path.
 
 use super::*;
 
 impl VcmPass<'_> {
-    /// The `--aov` probe: follows the view sub-path through delta vertices to its first
-    /// vertex that can merge, and reports the footprints and the reuse factor the heuristic
-    /// gives a merge there with the nearest photon (searched up to 64 merge radii away).
+    /// The `--aov` probe: walks the view sub-path as the render does; at its first vertex
+    /// that can merge it reports the footprints and the reuse factor the heuristic gives a
+    /// merge there with the nearest photon (searched up to 64 merge radii away), and along
+    /// the whole path the smallest such factor and the contribution-weighted mean factor of
+    /// the merges the render makes.
     pub(super) fn probe(
         &self,
         ray: Ray,
@@ -13,18 +15,31 @@ impl VcmPass<'_> {
         sampler: &mut Sampler,
     ) -> MergeProbe {
         let Some(photons) = &self.photons else { return MergeProbe::default() };
-        let mut probe = Probe { photons, result: MergeProbe::default() };
+        let mut probe = Probe { photons, result: MergeProbe::default(), first_done: false };
         let mut view = Vec::new();
         let mut rays = RayCounts::default(); // the probe's rays are not the render's
         self.walk_view_path(ray, first, sampler, &mut rays, Some(&mut view), &mut probe);
         probe.result
     }
+
+    /// n_i / nΦ of a merge of `at` (the last vertex of `at.view`) with `photon`, whose
+    /// full path `scratch` assembles.
+    fn probe_reuse(&self, at: &ViewVertex, photon: &LightVertex, scratch: &mut GeneralPath) -> f32 {
+        let eval = at.bsdf.eval(at.wo, photon.wo, TransportMode::Radiance);
+        let info = &self.paths[photon.path as usize];
+        let path = &self.light_vertices[info.start as usize..=photon.index as usize];
+        scratch.merge(at.view, path, info, eval.pdf_w_fwd, eval.pdf_w_rev);
+        scratch.reuse_factors(self);
+        (scratch.reuse[at.view.len() - 1] / f64::from(self.k.light_path_count)) as f32
+    }
 }
 
-/// The probe's visitor: passes delta vertices, reports at the first one that can merge.
+/// The probe's visitor.
 struct Probe<'p> {
     photons: &'p KdTree<LightVertex>,
     result: MergeProbe,
+    /// The first vertex that can merge has been reported.
+    first_done: bool,
 }
 
 impl ViewVisitor for Probe<'_> {
@@ -42,23 +57,53 @@ impl ViewVisitor for Probe<'_> {
             Weighting::Ovcm { epsilon, .. } => epsilon,
             _ => crate::footprint::DEFAULT_EPSILON,
         };
-        let view = at.view;
-        let i = view.len() - 1;
+        let i = at.view.len() - 1;
         let mut scratch = GeneralPath::default();
-        scratch.start_view(view);
-        self.result.view_footprint = Some(scratch.path.footprints(epsilon)[i].0);
-        let Some(photon) = nearest_photon(self.photons, at.surface.point, pass.k.radius) else {
-            return false;
-        };
-        let eval = at.bsdf.eval(at.wo, photon.wo, TransportMode::Radiance);
-        let info = &pass.paths[photon.path as usize];
-        let path = &pass.light_vertices[info.start as usize..=photon.index as usize];
-        scratch.merge(view, path, info, eval.pdf_w_fwd, eval.pdf_w_rev);
-        let photon_footprint = scratch.path.footprints(epsilon)[i].1;
-        scratch.reuse_factors(pass);
-        let reuse = scratch.reuse[i] / pass.k.light_path_count as f64;
-        self.result.photon = Some((photon_footprint, reuse as f32));
-        false
+        let nearest = nearest_photon(self.photons, at.surface.point, pass.k.radius);
+        if !self.first_done {
+            self.first_done = true;
+            scratch.start_view(at.view);
+            self.result.view_footprint = Some(scratch.path.footprints(epsilon)[i].0);
+            if let Some(photon) = &nearest {
+                let reuse = pass.probe_reuse(at, photon, &mut scratch);
+                let photon_footprint = scratch.path.footprints(epsilon)[i].1;
+                self.result.photon = Some((photon_footprint, reuse));
+            }
+        }
+        let (state, max_depth) = (at.state, pass.engine.settings.max_depth);
+        if state.path_length >= max_depth {
+            return false; // the render merges no photon here: the path would be too long
+        }
+        if let Some(photon) = &nearest {
+            let reuse = pass.probe_reuse(at, photon, &mut scratch);
+            let min = self.result.path_min_reuse.map_or(reuse, |m| m.min(reuse));
+            self.result.path_min_reuse = Some(min);
+        }
+        // The render's merges here: each photon within the radius, weighted as it is weighted.
+        let (mut sum, mut total) = self.result.merge_reuse;
+        self.photons.for_each_within(at.surface.point, pass.k.radius, |photon| {
+            if photon.path_length + state.path_length > max_depth {
+                return;
+            }
+            let eval = at.bsdf.eval(at.wo, photon.wo, TransportMode::Radiance);
+            if eval.f == Rgb::ZERO {
+                return;
+            }
+            let weight = if pass.engine.ppm {
+                1.0
+            } else {
+                pass.merge_weight(at, photon, eval.pdf_w_fwd, eval.pdf_w_rev, &mut scratch)
+            };
+            let contribution = state.throughput * eval.f * photon.throughput * weight;
+            let c = f64::from(contribution.element_sum()) / 3.0;
+            if c > 0.0 && c.is_finite() {
+                sum += c * f64::from(pass.probe_reuse(at, photon, &mut scratch));
+                total += c;
+            }
+        });
+        self.result.merge_reuse = (sum, total);
+        // Progressive photon mapping merges at its first vertex only.
+        !pass.engine.ppm
     }
 }
 
