@@ -48,6 +48,14 @@ pub fn check(algorithm: Algorithm, aovs: &[Aov]) -> Result<(), String> {
     }
 }
 
+/// One pixel's probes: (sum, count) of the per-probe values of footprint.view,
+/// footprint.photon, reuse.Y and reuse.min; (Σ c·n/nΦ, Σ c) over all the probes' merges for
+/// reuse.mean.
+struct PixelProbes {
+    sums: [(f64, u32); 4],
+    merges: (f64, f64),
+}
+
 /// The layers of `aovs` for a render of `scene` with `settings` by `integrator`; empty if
 /// `aovs` is. Errors when the algorithm does not merge (there is nothing to probe).
 pub fn render_aovs(
@@ -65,9 +73,7 @@ pub fn render_aovs(
     let mut rays = RayCounts::default();
     let pass = integrator.begin_iteration(scene, &camera, settings.seed, 0, &mut rays);
     let width = settings.width as usize;
-    // Per pixel: (sum, count) of the per-probe values of footprint.view, footprint.photon,
-    // reuse.Y and reuse.min, then (Σ c·n/nΦ, Σ c) of reuse.mean over all the probes' merges.
-    let probe_pixel = |pixel: usize| -> ([(f64, u32); 4], (f64, f64)) {
+    let probe_pixel = |pixel: usize| -> PixelProbes {
         let (x, y) = ((pixel % width) as f32, (pixel / width) as f32);
         let mut sums = [(0.0f64, 0u32); 4];
         let mut merges = (0.0f64, 0.0f64);
@@ -89,22 +95,36 @@ pub fn render_aovs(
                 }
             }
         }
-        (sums, merges)
+        PixelProbes { sums, merges }
     };
-    let pixels: Vec<([(f64, u32); 4], (f64, f64))> =
+    let pixels: Vec<PixelProbes> =
         (0..camera.pixel_count()).into_par_iter().map(probe_pixel).collect();
     let layer = |k: usize, name: &str| ExtraChannel {
         name: name.to_string(),
         values: pixels
             .iter()
-            .map(|(p, _)| if p[k].1 == 0 { 0.0 } else { (p[k].0 / f64::from(p[k].1)) as f32 })
+            .map(|p| {
+                let (sum, count) = p.sums[k];
+                if count == 0 {
+                    0.0
+                } else {
+                    (sum / f64::from(count)) as f32
+                }
+            })
             .collect(),
     };
     let weighted_mean = ExtraChannel {
         name: "reuse.mean".to_string(),
         values: pixels
             .iter()
-            .map(|&(_, (sum, total))| if total > 0.0 { (sum / total) as f32 } else { 0.0 })
+            .map(|p| {
+                let (sum, total) = p.merges;
+                if total > 0.0 {
+                    (sum / total) as f32
+                } else {
+                    0.0
+                }
+            })
             .collect(),
     };
     let mut out = Vec::new();
