@@ -146,11 +146,10 @@ pub fn read(path: &Path) -> Result<(CheckpointMeta, Film), CheckpointError> {
     let io_err = |what: &'static str| {
         move |source: io::Error| CheckpointError::Io { path: path.to_path_buf(), what, source }
     };
+    // Checked before opening: opening a FIFO blocks until something writes to it.
+    crate::files::regular_file(path).map_err(invalid)?;
     let file = File::open(path).map_err(io_err("cannot open checkpoint"))?;
     let file_len = file.metadata().map_err(io_err("cannot read checkpoint"))?.len();
-    if !file.metadata().map_err(io_err("cannot read checkpoint"))?.is_file() {
-        return Err(invalid("not a regular file".to_owned()));
-    }
     let mut r = HashingReader { inner: BufReader::new(file), hasher: blake3::Hasher::new() };
     let truncated = |_| invalid("truncated: not a complete ovcm checkpoint".to_owned());
 

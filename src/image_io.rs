@@ -122,6 +122,8 @@ pub struct SumImage {
 pub enum ImageError {
     #[error("{}: is a directory, not a file", .path.display())]
     IsDirectory { path: PathBuf },
+    #[error("{}: cannot read: {problem}", .path.display())]
+    NotARegularFile { path: PathBuf, problem: String },
     #[error("{}: directory {} does not exist", .path.display(), .dir.display())]
     MissingDirectory { path: PathBuf, dir: PathBuf },
     #[error("{}: {} is not a directory", .path.display(), .dir.display())]
@@ -211,6 +213,14 @@ fn sibling_name(dir: &Path, path: &Path, tag: &str) -> PathBuf {
     name.push(path.file_name().unwrap_or_default());
     name.push(format!(".{}.{n}.{tag}", std::process::id()));
     dir.join(name)
+}
+
+/// Refuses an input that is not a regular file before anything opens it (a FIFO would block
+/// forever, a device might never end).
+fn check_input(path: &Path) -> Result<(), ImageError> {
+    crate::files::regular_file(path)
+        .map(drop)
+        .map_err(|problem| ImageError::NotARegularFile { path: path.to_path_buf(), problem })
 }
 
 /// Before a long render: verifies that the output `path` is not a directory, that its
@@ -491,6 +501,7 @@ pub fn read_exr_with_sums(path: impl AsRef<Path>) -> Result<SumImage, ImageError
 
     let path = path.as_ref();
     let exr_err = |e| ImageError::Exr { path: path.to_path_buf(), source: e };
+    check_input(path)?;
     let meta = exr::meta::MetaData::read_from_file(path, false).map_err(exr_err)?;
     check_decoded_size(path, &meta)?;
     let image = exr::prelude::read()
@@ -642,6 +653,7 @@ pub fn read_exr(path: impl AsRef<Path>) -> Result<(Image, Option<ImageMetadata>)
 
     let path = path.as_ref();
     let exr_err = |e| ImageError::Exr { path: path.to_path_buf(), source: e };
+    check_input(path)?;
 
     // Check the channels first, so that a missing one is reported by name.
     let meta = exr::meta::MetaData::read_from_file(path, false).map_err(exr_err)?;

@@ -11,6 +11,7 @@ pub mod colormap;
 pub mod compare;
 pub mod embree;
 pub mod experiment;
+pub mod files;
 pub mod film;
 pub mod footprint;
 pub mod frame;

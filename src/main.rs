@@ -389,7 +389,8 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
 
     let scene_path = bundled::resolve_scene(args.scene.as_deref()).map_err(|e| e.to_string())?;
     let scene_file = loader::scene_file_path(&scene_path).map_err(|e| e.to_string())?;
-    let data = loader::load_scene(&scene_path).map_err(|e| e.to_string())?;
+    let loaded = loader::load_scene_reporting(&scene_path).map_err(|e| e.to_string())?;
+    let data = loaded.data;
     let (width, height) =
         render::resolution(args.width, args.height, (data.camera.width, data.camera.height))?;
     let slice = args.first_iteration.is_some();
@@ -428,11 +429,25 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     let checkpoint_path =
         args.checkpoint.clone().unwrap_or_else(|| output.with_extension("checkpoint"));
     // Fail before a long render, not after it.
-    for path in [&output, &png, &checkpoint_path] {
-        image_io::check_writable(path).map_err(|e| e.to_string())?;
-    }
+    let mut outputs = vec![
+        ("the output (-o)", output.as_path()),
+        ("the PNG beside the output", png.as_path()),
+        ("the checkpoint", checkpoint_path.as_path()),
+    ];
     if let Some(stats) = &args.stats_json {
-        image_io::check_writable(stats).map_err(|e| e.to_string())?;
+        outputs.push(("--stats-json", stats.as_path()));
+    }
+    let inputs = scene_inputs(&loaded.files);
+    ovcm::files::check_not_inputs(&outputs, &inputs)?;
+    if let Some(resume) = &args.resume {
+        // Resuming overwrites the checkpoint it continues (that is its purpose), nothing else.
+        let others: Vec<_> = outputs.iter().copied().filter(|o| o.0 != "the checkpoint").collect();
+        ovcm::files::check_not_inputs(&others, &[("the --resume checkpoint", resume.as_path())])?;
+    }
+    ovcm::files::check_exr_extension("-o", &output)?;
+    ovcm::files::check_distinct(&outputs)?;
+    for (_, path) in &outputs {
+        image_io::check_writable(path).map_err(|e| e.to_string())?;
     }
     let identity = RenderIdentity::new(&scene_file, &data, &settings)
         .map_err(|e| format!("{}: cannot read the scene file: {e}", scene_file.display()))?;
@@ -587,6 +602,17 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     Ok(if interrupted { Finished::Interrupted } else { Finished::Complete })
 }
 
+/// The files a scene read, with their roles, for [`ovcm::files::check_not_inputs`].
+fn scene_inputs(files: &[PathBuf]) -> Vec<(&'static str, &Path)> {
+    files
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            (if i == 0 { "the scene file" } else { "a file the scene reads" }, f.as_path())
+        })
+        .collect()
+}
+
 /// The start of a resumed render: the checkpoint's state, if it is of this scene, these
 /// settings and this slice, and within the budget.
 fn resume_from(
@@ -648,7 +674,11 @@ fn run_merge(parts: &[PathBuf], output: &Path, exposure: f32) -> CliResult {
         return Err("--exposure must be a finite number".into());
     }
     let png = image_io::png_path_for(output);
-    for path in [output, png.as_path()] {
+    let outputs = [("the output (-o)", output), ("the PNG beside the output", png.as_path())];
+    let inputs: Vec<_> = parts.iter().map(|p| ("the slice", p.as_path())).collect();
+    ovcm::files::check_not_inputs(&outputs, &inputs)?;
+    ovcm::files::check_exr_extension("-o", output)?;
+    for (_, path) in outputs {
         image_io::check_writable(path).map_err(|e| e.to_string())?;
     }
     let mut read = Vec::with_capacity(parts.len());
@@ -762,7 +792,11 @@ fn run_profile(args: ProfileArgs) -> CliResult {
         return Err("--spp 0 is impossible: give at least 1".into());
     }
     let scene_path = bundled::resolve_scene(args.scene.as_deref()).map_err(|e| e.to_string())?;
-    let data = loader::load_scene(&scene_path).map_err(|e| e.to_string())?;
+    let loaded = loader::load_scene_reporting(&scene_path).map_err(|e| e.to_string())?;
+    let data = loaded.data;
+    if let Some(json) = &args.json {
+        ovcm::files::check_not_inputs(&[("--json", json.as_path())], &scene_inputs(&loaded.files))?;
+    }
     let (width, height) = render::resolution(args.width, args.height, data.test_resolution)?;
     let device = Device::new().map_err(|e| e.to_string())?;
     let mut settings = RenderSettings::new(args.algo, width, height, Budget::Samples(args.spp));

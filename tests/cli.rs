@@ -283,3 +283,113 @@ fn a_closed_stdout_is_not_a_panic() {
     assert!(out.status.success(), "{err}");
     assert!(dir.path().join("x.exr").exists());
 }
+
+// ---- Issue 14: never overwrite an input, never exhaust the machine, never hang -------------
+
+const TINY: [&str; 7] = ["--width", "8", "--height", "8", "--spp", "1", "--quiet"];
+
+/// `ovcm render SCENE ARGS… --width 8 --height 8 --spp 1 --quiet`.
+fn render_tiny(dir: &Path, scene: &str, args: &[&str]) -> Output {
+    let mut all = vec!["render", scene];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&TINY);
+    ovcm(&all, dir)
+}
+
+/// Runs ovcm, killing it (and failing the test) if it has not finished within 20 s.
+fn ovcm_within_20s(args: &[&str], dir: &Path) -> Output {
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ovcm"))
+        .args(args)
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > std::time::Duration::from_secs(20) {
+            child.kill().unwrap();
+            panic!("ovcm {args:?} hangs");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+const TRIANGLE_OBJ: &str = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl red\nf 1 2 3\n";
+const RED_MTL: &str = "newmtl red\nKd 0.5 0.1 0.1\n";
+
+#[test]
+fn an_output_that_is_one_of_the_renders_inputs_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("t.obj"), TRIANGLE_OBJ).unwrap();
+    std::fs::write(d.join("m.mtl"), RED_MTL).unwrap();
+    let scene = write_scene(d, "[[mesh]]\nfile = \"t.obj\"\n");
+    let files = ["scene.toml", "t.obj", "m.mtl"];
+    let before: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(d.join(f)).unwrap()).collect();
+    fails_with(&render_tiny(d, &scene, &["-o", "scene.toml"]), &["-o", "the scene file"]);
+    fails_with(&render_tiny(d, &scene, &["-o", "./t.obj"]), &["t.obj", "an input"]);
+    // The PNG beside `m.exr` would be… not the MTL, but the stats JSON may be anything.
+    fails_with(&render_tiny(d, &scene, &["--stats-json", "m.mtl"]), &["--stats-json", "m.mtl"]);
+    fails_with(&render_tiny(d, &scene, &["--stats-json", &scene]), &["the scene file"]);
+    fails_with(
+        &render_tiny(d, &scene, &["--checkpoint", "t.obj", "--checkpoint-every", "0"]),
+        &["the checkpoint", "t.obj"],
+    );
+    let after: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(d.join(f)).unwrap()).collect();
+    assert_eq!(before, after, "no input changed");
+
+    // Two outputs on one path.
+    let o = render_tiny(d, &scene, &["-o", "a.exr", "--stats-json", "a.png"]);
+    fails_with(&o, &["the PNG beside the output", "--stats-json", "same file"]);
+    assert!(!d.join("a.exr").exists());
+
+    // The --resume checkpoint: it may be continued (the checkpoint output), nothing else.
+    let ok = render_tiny(d, &scene, &["-o", "r.exr", "--checkpoint-every", "0"]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    let checkpoint = std::fs::read(d.join("r.checkpoint")).unwrap();
+    let o = render_tiny(
+        d,
+        &scene,
+        &["-o", "r.exr", "--resume", "r.checkpoint", "--stats-json", "r.checkpoint"],
+    );
+    fails_with(&o, &["--stats-json", "the --resume checkpoint"]);
+    assert_eq!(std::fs::read(d.join("r.checkpoint")).unwrap(), checkpoint);
+}
+
+#[test]
+fn the_output_image_must_be_an_exr() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for name in ["out.jpg", "out.png", "out"] {
+        fails_with(&render_tiny(d, "cornell-box", &["-o", name]), &[name, ".exr"]);
+        assert!(!d.join(name).exists(), "{name}: nothing written");
+    }
+    let ok = render_tiny(d, "cornell-box", &["-o", "OUT.EXR"]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    assert!(d.join("OUT.EXR").exists() && d.join("OUT.png").exists());
+    let o = ovcm(&["merge", "OUT.EXR", "-o", "merged.png"], d);
+    fails_with(&o, &["merged.png", ".exr"]);
+    let o = ovcm(&["merge", "OUT.EXR", "-o", "OUT.EXR"], d);
+    fails_with(&o, &["the slice", "refusing to overwrite"]);
+}
+
+#[test]
+fn compare_and_merge_refuse_a_fifo_instead_of_hanging() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let made = Command::new("mkfifo").arg(d.join("fifo.exr")).status().unwrap();
+    assert!(made.success());
+    let ok = render_tiny(d, "cornell-box", &["-o", "ref.exr", "--keep-sums"]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    let o = ovcm_within_20s(&["compare", "fifo.exr", "ref.exr"], d);
+    fails_with(&o, &["fifo.exr", "not a regular file"]);
+    let o = ovcm_within_20s(&["compare", "ref.exr", "."], d);
+    fails_with(&o, &["it is a directory"]);
+    let o = ovcm_within_20s(&["merge", "fifo.exr", "ref.exr", "-o", "m.exr"], d);
+    fails_with(&o, &["fifo.exr", "not a regular file"]);
+    let o = ovcm_within_20s(&["render", "cornell-box", "--resume", "fifo.exr", "-o", "x.exr"], d);
+    fails_with(&o, &["fifo.exr", "not a regular file"]);
+}

@@ -81,18 +81,28 @@ impl LoadOptions {
 pub struct LoadedScene {
     pub data: SceneData,
     pub warnings: Vec<String>,
+    /// Every file the scene read: the scene file, then each OBJ and the MTL files it names
+    /// (the inputs a render must not overwrite).
+    pub files: Vec<PathBuf>,
 }
 
 /// Loads a scene folder (containing `scene.toml`) or a `.toml` file with the options of
 /// [`LoadOptions::from_env`]; warnings go to stderr.
 pub fn load_scene(path: &Path) -> Result<SceneData, SceneError> {
+    load_scene_reporting(path).map(|loaded| loaded.data)
+}
+
+/// Like [`load_scene`], but also returns the files read (the warnings, already printed to
+/// stderr, are left out).
+pub fn load_scene_reporting(path: &Path) -> Result<LoadedScene, SceneError> {
     let options = LoadOptions::from_env().map_err(|e| SceneError::invalid(path, e))?;
     let mut warnings = Warnings::new();
     let result = load_into(path, &options, &mut warnings);
     for w in warnings.messages() {
         eprintln!("warning: {w}");
     }
-    result
+    let (data, files) = result?;
+    Ok(LoadedScene { data, warnings: Vec::new(), files })
 }
 
 /// Like [`load_scene`], but returns the warnings instead of printing them.
@@ -107,8 +117,8 @@ pub fn load_scene_with_options(
     options: &LoadOptions,
 ) -> Result<LoadedScene, SceneError> {
     let mut warnings = Warnings::new();
-    let data = load_into(path, options, &mut warnings)?;
-    Ok(LoadedScene { data, warnings: warnings.into_messages() })
+    let (data, files) = load_into(path, options, &mut warnings)?;
+    Ok(LoadedScene { data, warnings: warnings.into_messages(), files })
 }
 
 /// The scene file a path names: `dir/scene.toml` for a folder, the path itself for a `.toml`.
@@ -131,17 +141,8 @@ pub fn scene_file_path(path: &Path) -> Result<PathBuf, SceneError> {
 /// devices and directories are refused before anything opens them). `what` names the file's
 /// role in messages.
 pub(crate) fn read_regular_file(path: &Path, cap: u64, what: &str) -> Result<Vec<u8>, SceneError> {
-    let meta =
-        fs::metadata(path).map_err(|e| SceneError::io(path, format!("cannot read {what}: {e}")))?;
-    if meta.is_dir() {
-        return Err(SceneError::io(path, format!("cannot read {what}: it is a directory")));
-    }
-    if !meta.is_file() {
-        return Err(SceneError::io(
-            path,
-            format!("cannot read {what}: not a regular file (a FIFO, socket or device?)"),
-        ));
-    }
+    let meta = crate::files::regular_file(path)
+        .map_err(|e| SceneError::io(path, format!("cannot read {what}: {e}")))?;
     if meta.len() > cap {
         return Err(SceneError::io(
             path,
@@ -233,11 +234,12 @@ fn missing_field(message: &str) -> Option<&str> {
     rest.split('`').next()
 }
 
+/// The scene and every file read for it.
 fn load_into(
     path: &Path,
     options: &LoadOptions,
     warnings: &mut Warnings,
-) -> Result<SceneData, SceneError> {
+) -> Result<(SceneData, Vec<PathBuf>), SceneError> {
     let toml_path = scene_file_path(path)?;
     let bytes = read_regular_file(&toml_path, MAX_TOML_BYTES, "scene file")?;
     let bytes = bytes.strip_prefix(&[0xEF, 0xBB, 0xBF][..]).unwrap_or(&bytes);
@@ -277,8 +279,10 @@ fn load_into(
         meshes: Vec::new(),
         spheres: Vec::new(),
         lights: Vec::new(),
+        files: vec![toml_path.clone()],
     };
-    builder.build(name, file)
+    let data = builder.build(name, file)?;
+    Ok((data, builder.files))
 }
 
 /// The folder's name for `…/NAME/scene.toml`, else the file stem.
@@ -313,6 +317,8 @@ struct Builder<'a> {
     meshes: Vec<Mesh>,
     spheres: Vec<Sphere>,
     lights: Vec<LightData>,
+    /// Every file read, the scene file first ([`LoadedScene::files`]).
+    files: Vec<PathBuf>,
 }
 
 impl Builder<'_> {
@@ -576,6 +582,7 @@ impl Builder<'_> {
             referenced_by: format!("{key}.file in {toml_name}"),
         };
         let data = obj::load_obj(&obj_path, &options, self.warnings)?;
+        self.files.extend(data.files.iter().cloned());
 
         for mtl_name in overrides.keys() {
             if !data.materials.iter().any(|m| m.name == *mtl_name) {

@@ -61,6 +61,8 @@ pub struct MtlMaterial {
 pub struct ObjData {
     pub groups: Vec<ObjGroup>,
     pub materials: Vec<MtlMaterial>,
+    /// Every file read: the OBJ, then its MTL files.
+    pub files: Vec<PathBuf>,
 }
 
 /// How [`load_obj`] treats the file's materials.
@@ -90,14 +92,19 @@ pub fn load_obj(
     let prescan = prescan_obj(&text, path, &dir, warnings)?;
     drop(text);
 
-    let state =
-        RefCell::new(MtlState { calls: Vec::new(), error: None, warnings: Warnings::new() });
+    let state = RefCell::new(MtlState {
+        calls: Vec::new(),
+        error: None,
+        warnings: Warnings::new(),
+        files: vec![path.to_path_buf()],
+    });
     let loader = |mtl: &Path| -> tobj::MTLLoadResult {
         let mut guard = state.borrow_mut();
         let st = &mut *guard;
         let index = st.calls.len();
         let line = prescan.mtllibs.get(index).map_or(0, |m| m.0);
         let full = dir.join(mtl);
+        st.files.push(full.clone());
         match load_mtl(&full, path, line, &mut st.warnings) {
             Ok((for_tobj, converted)) => {
                 st.calls.push(converted);
@@ -123,7 +130,7 @@ pub fn load_obj(
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         tobj::load_obj_buf(&mut prescan.text.as_bytes(), &load_options, loader)
     }));
-    let MtlState { calls, error, warnings: mtl_warnings } = state.into_inner();
+    let MtlState { calls, error, warnings: mtl_warnings, files } = state.into_inner();
     for w in mtl_warnings.into_messages() {
         warnings.warn(w);
     }
@@ -154,7 +161,7 @@ pub fn load_obj(
     if groups.is_empty() {
         warnings.warn(format!("{}: no faces; nothing loaded from it", path.display()));
     }
-    Ok(ObjData { groups, materials })
+    Ok(ObjData { groups, materials, files })
 }
 
 struct MtlState {
@@ -163,6 +170,8 @@ struct MtlState {
     calls: Vec<Vec<MtlMaterial>>,
     error: Option<SceneError>,
     warnings: Warnings,
+    /// The files read so far (see [`ObjData::files`]).
+    files: Vec<PathBuf>,
 }
 
 /// UTF-8 text without a byte-order mark; invalid bytes become U+FFFD (with a warning).
