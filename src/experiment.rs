@@ -248,9 +248,7 @@ pub fn run(config: &Config) -> Result<Report, String> {
     if config.algorithms.is_empty() {
         return Err("--algos names no algorithm".into());
     }
-    if config.threads == Some(0) {
-        return Err("--threads must be at least 1".into());
-    }
+    render::check_threads(config.threads)?;
     if config.max_depth == Some(0) {
         return Err("--max-depth must be at least 1".into());
     }

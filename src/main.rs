@@ -223,7 +223,7 @@ struct RunArgs {
     max_depth: Option<u32>,
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Worker threads (default: all cores).
+    /// Worker threads (default: all cores; at most 4 × the cores).
     #[arg(long)]
     threads: Option<usize>,
 }
@@ -233,10 +233,7 @@ impl RunArgs {
         if self.max_depth == Some(0) {
             return Err("--max-depth must be at least 1".into());
         }
-        if self.threads == Some(0) {
-            return Err("--threads must be at least 1".into());
-        }
-        Ok(())
+        render::check_threads(self.threads)
     }
 }
 

@@ -393,3 +393,20 @@ fn compare_and_merge_refuse_a_fifo_instead_of_hanging() {
     let o = ovcm_within_20s(&["render", "cornell-box", "--resume", "fifo.exr", "-o", "x.exr"], d);
     fails_with(&o, &["fifo.exr", "not a regular file"]);
 }
+
+#[test]
+fn absurd_thread_counts_are_refused_with_the_bound() {
+    let dir = tempfile::tempdir().unwrap();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let bound = (4 * cores).to_string();
+    let too_many = (4 * cores + 1).to_string();
+    for command in ["render", "profile", "experiment"] {
+        let o = ovcm_within_20s(&[command, "cornell-box", "--threads", "100000"], dir.path());
+        fails_with(&o, &["--threads 100000", &bound, "available cores"]);
+        let o = ovcm_within_20s(&[command, "cornell-box", "--threads", &too_many], dir.path());
+        fails_with(&o, &["--threads", &bound]);
+    }
+    assert!(!dir.path().join("renders").exists() && !dir.path().join("experiment").exists());
+    let o = render_tiny(dir.path(), "cornell-box", &["--threads", &bound, "-o", "x.exr"]);
+    assert!(o.status.success(), "the bound itself is fine: {}", stderr(&o));
+}
