@@ -71,7 +71,8 @@ pub fn resolution(
     };
     if w == 0 || h == 0 || w > MAX_RESOLUTION || h > MAX_RESOLUTION {
         return Err(format!(
-            "resolution {w}x{h} is impossible: each side must be 1..={MAX_RESOLUTION}"
+            "resolution {w}x{h} (--width/--height, else the scene's) is impossible: each side \
+             must be 1 … {MAX_RESOLUTION}"
         ));
     }
     Ok((w, h))

@@ -410,3 +410,26 @@ fn absurd_thread_counts_are_refused_with_the_bound() {
     let o = render_tiny(dir.path(), "cornell-box", &["--threads", &bound, "-o", "x.exr"]);
     assert!(o.status.success(), "the bound itself is fine: {}", stderr(&o));
 }
+
+#[test]
+fn a_resolution_over_the_one_documented_limit_names_the_file_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "");
+    let text = std::fs::read_to_string(&scene).unwrap();
+    for (resolution, ok) in [("[20000, 1]", false), ("[16385, 8]", false), ("[16384, 1]", true)] {
+        std::fs::write(&scene, text.replace("[16, 16]", resolution)).unwrap();
+        let o = ovcm(&["render", &scene, "-o", "x.exr", "--spp", "1", "--width", "8"], dir.path());
+        if ok {
+            assert!(o.status.success(), "{resolution}: {}", stderr(&o));
+        } else {
+            fails_with(&o, &["scene.toml", "camera.resolution", "1 … 16384"]);
+        }
+    }
+    let docs =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/scene-format.md"))
+            .unwrap();
+    let limit = format!("1 … {} each", ovcm::render::MAX_RESOLUTION);
+    assert_eq!(docs.matches(&limit).count(), 2, "both resolution keys documented: {limit}");
+    let o = ovcm(&["render", "--width", "16385", "--height", "8"], dir.path());
+    fails_with(&o, &["--width/--height", "16384"]);
+}

@@ -21,6 +21,7 @@ use super::shapes::{
 use super::unknown_keys;
 use super::{CameraData, LightData, MaterialId, Mesh, SceneData, SceneError, Sphere};
 use crate::material::Material;
+use crate::render::MAX_RESOLUTION;
 use crate::spectrum::Rgb;
 use glam::{Vec2, Vec3};
 use std::collections::{BTreeMap, HashMap};
@@ -35,8 +36,6 @@ pub const MAX_COORDINATE: f32 = 1.0e18;
 
 /// Largest scene file read.
 pub const MAX_TOML_BYTES: u64 = 16 << 20;
-/// Largest image side accepted for `camera.resolution` and `test_resolution`.
-pub const MAX_RESOLUTION: u32 = 65536;
 /// Largest tessellation (per direction) of an ellipsoid.
 pub const MAX_TESSELLATION: u32 = 4096;
 /// Long side of the default `test_resolution`.
