@@ -58,7 +58,7 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
         /// Exposure of the PNG in stops.
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
         exposure: f32,
     },
     /// Run algorithms × scenes at one budget: renders, σ images, s̄, relMSE and efficiency,
@@ -78,12 +78,12 @@ struct ProfileArgs {
     #[arg(long, value_enum, default_value_t = Algorithm::Vcm)]
     algo: Algorithm,
     /// Iterations (samples per pixel) of each of the two renders.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, default_value_t = 4)]
     spp: u32,
     /// Resolution [default: the scene's test resolution].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     width: Option<u32>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     height: Option<u32>,
     #[command(flatten)]
     run: RunArgs,
@@ -103,16 +103,16 @@ struct ExperimentArgs {
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = ovcm::experiment::DEFAULT_ALGORITHMS)]
     algos: Vec<Algorithm>,
     /// Iterations per run [default: 16].
-    #[arg(long, conflicts_with = "time")]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, conflicts_with = "time")]
     iterations: Option<u32>,
     /// Seconds per run instead of a fixed number of iterations.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     time: Option<f64>,
     /// Image width [default: the reference's, else the scene's test resolution; keeps the
     /// aspect ratio if only one is given].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     width: Option<u32>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     height: Option<u32>,
     #[command(flatten)]
     run: RunArgs,
@@ -130,7 +130,7 @@ struct ExperimentArgs {
     heuristics: HeuristicArgs,
     /// Memory a run may use (e.g. 8G) instead of what the machine has: runs whose estimate
     /// exceeds it are reported as not run.
-    #[arg(long, value_name = "SIZE")]
+    #[arg(long, allow_hyphen_values = true, value_name = "SIZE")]
     max_memory: Option<String>,
     /// No progress bar.
     #[arg(long, short)]
@@ -144,17 +144,17 @@ struct RenderArgs {
     #[arg(long, value_enum, default_value_t = Algorithm::Pt)]
     algo: Algorithm,
     /// Samples (iterations) per pixel [default: 16]; of a slice, its iterations.
-    #[arg(long, visible_alias = "iterations", conflicts_with = "time")]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, visible_alias = "iterations", conflicts_with = "time")]
     spp: Option<u32>,
     /// Render the slice of iterations K..K+N of a longer render (N: --iterations); the EXR
     /// gets the sum layers that `ovcm merge` combines.
-    #[arg(long, value_name = "K")]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, value_name = "K")]
     first_iteration: Option<u32>,
     /// Write the sum layers into the EXR even for a whole render (to merge it later).
     #[arg(long)]
     keep_sums: bool,
     /// Write a checkpoint every SECONDS (0: after every iteration), and at the end.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, allow_negative_numbers = true, value_name = "SECONDS")]
     checkpoint_every: Option<f64>,
     /// Checkpoint file [default: the output with extension .checkpoint]. Also written on
     /// Ctrl-C.
@@ -165,15 +165,15 @@ struct RenderArgs {
     #[arg(long, value_name = "CHECKPOINT")]
     resume: Option<PathBuf>,
     /// Memory the render may use (e.g. 8G), instead of what the machine has available.
-    #[arg(long, value_name = "SIZE")]
+    #[arg(long, allow_hyphen_values = true, value_name = "SIZE")]
     max_memory: Option<String>,
     /// Render for this many seconds instead of a fixed sample count.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     time: Option<f64>,
     /// Image width (default: the scene's; keeps the aspect ratio if only one is given).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     width: Option<u32>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     height: Option<u32>,
     #[command(flatten)]
     run: RunArgs,
@@ -191,7 +191,7 @@ struct RenderArgs {
     technique: Option<(u32, u32)>,
     /// Only the contributions of paths with exactly K segments (any algorithm; with
     /// --technique, that technique's paths of that length): one bounce count at a time.
-    #[arg(long, value_name = "K")]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, value_name = "K")]
     path_length: Option<u32>,
     /// Trace each view vertex's connection shadow rays as Embree packets (the same image).
     #[arg(long)]
@@ -202,13 +202,13 @@ struct RenderArgs {
     #[arg(long, value_delimiter = ',')]
     aov: Vec<ovcm::aov::Aov>,
     /// Jittered probes per pixel for `--aov`.
-    #[arg(long, default_value_t = ovcm::aov::DEFAULT_SAMPLES)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, default_value_t = ovcm::aov::DEFAULT_SAMPLES)]
     aov_samples: u32,
     /// Write render statistics as JSON to this file.
     #[arg(long)]
     stats_json: Option<PathBuf>,
     /// Exposure of the PNG in stops.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
     exposure: f32,
     /// No progress bar.
     #[arg(long, short)]
@@ -219,12 +219,12 @@ struct RenderArgs {
 #[derive(Args)]
 struct RunArgs {
     /// Longest path in segments (default: the scene's).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     max_depth: Option<u32>,
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>, default_value_t = 1)]
     seed: u64,
     /// Worker threads (default: all cores; at most 4 × the cores).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>)]
     threads: Option<usize>,
 }
 
@@ -241,22 +241,22 @@ impl RunArgs {
 #[derive(Args)]
 struct HeuristicArgs {
     /// Light sub-paths per iteration for bidirectional algorithms (default: one per pixel).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>)]
     light_paths: Option<usize>,
     /// Initial merging radius, relative to the scene's bounding-sphere radius.
-    #[arg(long, default_value_t = 0.003)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.003)]
     radius: f32,
     /// Radius reduction exponent α in (0, 1]: r_i = r0 (i + 1)^((α − 1)/2).
-    #[arg(long, default_value_t = 0.75)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.75)]
     radius_alpha: f32,
     /// OVCM: the exponent c added to the footprint ratio's power (Eq. 10; 0 gives Eq. 4).
-    #[arg(long, default_value_t = ovcm::footprint::DEFAULT_EXPONENT)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = ovcm::footprint::DEFAULT_EXPONENT)]
     ovcm_c: f32,
     /// OVCM: the ϵ of the footprint's solid-angle step (Eq. 5).
-    #[arg(long, default_value_t = ovcm::footprint::DEFAULT_EPSILON)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = ovcm::footprint::DEFAULT_EPSILON)]
     ovcm_eps: f32,
     /// VCM*: counters in its photon-density grid (4 bytes each), its memory bound.
-    #[arg(long, default_value_t = 1 << 20, value_parser = clap::value_parser!(usize))]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>, default_value_t = 1 << 20)]
     density_cells: usize,
 }
 
@@ -640,6 +640,16 @@ fn resume_from(
         }
     }
     Ok(RenderStart { first_iteration, film: Some(film), seconds: meta.seconds, rays: meta.rays })
+}
+
+/// A whole number option value (`--spp`, `--width`, …): a negative one gets its own message
+/// rather than clap's "unexpected argument" or "invalid digit".
+fn whole<T: std::str::FromStr>(text: &str) -> Result<T, String> {
+    let text = text.trim();
+    if text.starts_with('-') && text[1..].parse::<f64>().is_ok() {
+        return Err(format!("{text} is negative: give a whole number ≥ 0"));
+    }
+    text.parse::<T>().map_err(|_| format!("{text:?} is not a whole number (or is too large)"))
 }
 
 fn parse_technique(text: &str) -> Result<(u32, u32), String> {

@@ -172,6 +172,9 @@ pub fn available() -> Option<Available> {
 /// are read the same way).
 pub fn parse_size(text: &str) -> Result<u64, String> {
     let t = text.trim();
+    if t.starts_with('-') {
+        return Err(format!("{text:?} is negative: give a size such as 8G"));
+    }
     let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
     let (number, unit) = t.split_at(split);
     let shift = match unit.trim().to_ascii_uppercase().trim_end_matches("IB").trim_end_matches('B')

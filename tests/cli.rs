@@ -433,3 +433,27 @@ fn a_resolution_over_the_one_documented_limit_names_the_file_and_key() {
     let o = ovcm(&["render", "--width", "16385", "--height", "8"], dir.path());
     fails_with(&o, &["--width/--height", "16384"]);
 }
+
+#[test]
+fn negative_option_values_get_the_options_own_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cases: [(&[&str], &[&str]); 7] = [
+        (&["render", "--height", "-24"], &["--height", "-24 is negative"]),
+        (&["render", "--spp", "-1"], &["--spp", "-1 is negative"]),
+        (&["render", "--threads", "-2"], &["--threads", "-2 is negative"]),
+        (&["render", "--radius", "-1"], &["--radius -1 is impossible"]),
+        (&["render", "--max-memory", "-5G"], &["--max-memory", "-5G", "negative"]),
+        (&["experiment", "--max-memory", "-5G"], &["--max-memory", "negative"]),
+        (&["profile", "--width", "-8"], &["--width", "-8 is negative"]),
+    ];
+    for (args, needles) in cases {
+        let o = ovcm(args, d);
+        fails_with(&o, needles);
+        assert!(!stderr(&o).contains("unexpected argument"), "{args:?}: {}", stderr(&o));
+    }
+    // A negative exposure is a value, not an option.
+    let o = render_tiny(d, "cornell-box", &["--exposure", "-1", "-o", "x.exr"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!d.join("renders").exists());
+}
