@@ -326,7 +326,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
-            eprintln!("error: {message}");
+            eprintln!("error: {}", ovcm::scene::error::printable(&message));
             ExitCode::FAILURE
         }
     }

@@ -457,3 +457,28 @@ fn negative_option_values_get_the_options_own_message() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!d.join("renders").exists());
 }
+
+#[test]
+fn a_binary_obj_is_refused_and_control_bytes_are_never_printed() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scene = write_scene(d, "[[mesh]]\nfile = \"m.obj\"\nmaterial = \"white\"\n");
+    let mut binary: Vec<u8> = (0..=255u8).cycle().take(4096).collect();
+    binary[..4].copy_from_slice(b"v 0 ");
+    std::fs::write(d.join("m.obj"), &binary).unwrap();
+    let o = render_tiny(d, &scene, &["-o", "x.exr"]);
+    fails_with(&o, &["m.obj", "not a text file", "NUL"]);
+    assert!(!o.stderr.contains(&0x1b), "no raw escape bytes: {}", stderr(&o));
+
+    // Control bytes in otherwise text lines: escaped in warnings and errors.
+    let garbage = "\x1b[31mjunk 1 2\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\r\n";
+    std::fs::write(d.join("m.obj"), garbage).unwrap();
+    let o = render_tiny(d, &scene, &["-o", "x.exr"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("\\u{1b}[31mjunk"), "escaped: {}", stderr(&o));
+    std::fs::write(d.join("m.obj"), "v 0 0 \x1b[2J\n").unwrap();
+    let o = render_tiny(d, &scene, &["-o", "x.exr"]);
+    fails_with(&o, &["m.obj:1", "\\u{1b}[2J"]);
+    let raw: Vec<u8> = o.stderr.iter().copied().filter(|&b| b < 0x20 && b != b'\n').collect();
+    assert!(raw.is_empty(), "control bytes printed: {raw:?}");
+}

@@ -28,6 +28,21 @@ impl SceneError {
     }
 }
 
+/// `text` safe for a terminal: control characters other than newline and tab (which a
+/// garbage input line may carry: escape sequences, NULs, carriage returns) written as
+/// escapes, e.g. `\u{1b}`.
+pub fn printable(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_control() && c != '\n' && c != '\t' {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 /// Non-fatal problems met while loading, each kept (and reported) once.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Warnings {
@@ -40,9 +55,10 @@ impl Warnings {
         Warnings::default()
     }
 
-    /// Records `message` unless the same message was recorded before.
+    /// Records `message` (control characters escaped, see [`printable`]) unless the same
+    /// message was recorded before.
     pub fn warn(&mut self, message: impl Into<String>) {
-        let message = message.into();
+        let message = printable(&message.into());
         if self.keys.insert(message.clone()) {
             self.messages.push(message);
         }
@@ -52,7 +68,7 @@ impl Warnings {
     pub fn warn_once(&mut self, key: impl Into<String>, message: impl FnOnce() -> String) {
         let key = format!("\u{0}{}", key.into());
         if self.keys.insert(key) {
-            self.messages.push(message());
+            self.messages.push(printable(&message()));
         }
     }
 

@@ -87,6 +87,7 @@ pub fn load_obj(
         format!("OBJ file ({})", options.referenced_by)
     };
     let bytes = read_regular_file(path, MAX_OBJ_BYTES, &what)?;
+    check_text(&bytes, path, &what)?;
     let text = decode_text(bytes, path, warnings);
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let prescan = prescan_obj(&text, path, &dir, warnings)?;
@@ -172,6 +173,23 @@ struct MtlState {
     warnings: Warnings,
     /// The files read so far (see [`ObjData::files`]).
     files: Vec<PathBuf>,
+}
+
+/// How far [`check_text`] looks for NUL bytes.
+const TEXT_PROBE_BYTES: usize = 1024;
+
+/// Refuses a file that is not text: a NUL byte in its first KiB (binary data, a compressed
+/// or a UTF-16 file) would otherwise give one garbage warning per line.
+fn check_text(bytes: &[u8], path: &Path, what: &str) -> Result<(), SceneError> {
+    match bytes.iter().take(TEXT_PROBE_BYTES).position(|&b| b == 0) {
+        Some(at) => Err(SceneError::invalid(
+            path,
+            format!(
+                "not a text file ({what}): a NUL byte at offset {at}; binary data, a compressed                  or a UTF-16 file?"
+            ),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// UTF-8 text without a byte-order mark; invalid bytes become U+FFFD (with a warning).
@@ -441,6 +459,7 @@ fn load_mtl(
 ) -> Result<(tobj::MTLLoadResult, Vec<MtlMaterial>), SceneError> {
     let what = format!("MTL file (mtllib at {}:{obj_line})", obj.display());
     let bytes = read_regular_file(path, MAX_MTL_BYTES, &what)?;
+    check_text(&bytes, path, &what)?;
     let text = decode_text(bytes, path, warnings);
     let (normalised, names) = normalise_mtl(&text, path, warnings)?;
     let (materials, map) = tobj::load_mtl_buf(&mut normalised.as_bytes())
