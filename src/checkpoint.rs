@@ -147,7 +147,8 @@ pub fn read(path: &Path) -> Result<(CheckpointMeta, Film), CheckpointError> {
         move |source: io::Error| CheckpointError::Io { path: path.to_path_buf(), what, source }
     };
     // Checked before opening: opening a FIFO blocks until something writes to it.
-    crate::files::regular_file(path).map_err(invalid)?;
+    crate::files::regular_file(path)
+        .map_err(|e| invalid(format!("cannot open checkpoint: {e}")))?;
     let file = File::open(path).map_err(io_err("cannot open checkpoint"))?;
     let file_len = file.metadata().map_err(io_err("cannot read checkpoint"))?.len();
     let mut r = HashingReader { inner: BufReader::new(file), hasher: blake3::Hasher::new() };

@@ -482,3 +482,58 @@ fn a_binary_obj_is_refused_and_control_bytes_are_never_printed() {
     let raw: Vec<u8> = o.stderr.iter().copied().filter(|&b| b < 0x20 && b != b'\n').collect();
     assert!(raw.is_empty(), "control bytes printed: {raw:?}");
 }
+
+/// stderr of a render of the test scene with `body` added, which must succeed.
+fn render_warnings(dir: &Path, body: &str) -> String {
+    let scene = write_scene(dir, body);
+    let o = render_tiny(dir, &scene, &["-o", "x.exr"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    stderr(&o)
+}
+
+#[test]
+fn empty_meshes_powerless_lights_and_scenes_without_geometry_are_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Zero-area triangles only: a repeated corner and three collinear ones.
+    std::fs::write(d.join("flat.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n").unwrap();
+    let mesh = "[[mesh]]\nfile = \"flat.obj\"\nmaterial = \"white\"\n";
+    let err = render_warnings(d, mesh);
+    assert!(err.contains("flat.obj"), "{err}");
+    assert!(err.contains("no faces kept: all 2 triangles have zero area"), "{err}");
+    assert!(err.contains("no geometry"), "{err}");
+    assert!(!err.contains("no power"), "it does not emit: {err}");
+    // The same as a light.
+    let err = render_warnings(d, &format!("{mesh}emission = 5\n"));
+    assert!(err.contains("a light without area has no power"), "{err}");
+    // Nothing at all to hit.
+    let err = render_warnings(d, "");
+    assert!(err.contains("the scene has no geometry") && err.contains("scene.toml"), "{err}");
+    // A proper scene gets none of these.
+    std::fs::write(d.join("ok.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let err = render_warnings(d, "[[mesh]]\nfile = \"ok.obj\"\nmaterial = \"white\"\n");
+    assert!(!err.contains("zero area") && !err.contains("no geometry"), "{err}");
+}
+
+#[test]
+fn absurd_faces_are_refused_and_degenerate_fan_triangles_dropped_with_a_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A face of 5 million corners: refused at once, with the line and the limit.
+    let mut huge = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\nf");
+    huge.push_str(&" 1 2 3".repeat(5_000_000 / 3 + 1));
+    huge.push('\n');
+    std::fs::write(d.join("huge.obj"), huge).unwrap();
+    let scene = write_scene(d, "[[mesh]]\nfile = \"huge.obj\"\nmaterial = \"white\"\n");
+    let start = std::time::Instant::now();
+    let o = render_tiny(d, &scene, &["-o", "x.exr"]);
+    fails_with(
+        &o,
+        &["huge.obj:4", "5000001 corners", &ovcm::scene::obj::MAX_FACE_CORNERS.to_string()],
+    );
+    assert!(start.elapsed().as_secs() < 10, "refused quickly: {:?}", start.elapsed());
+    // A face whose fan has degenerate triangles: those are dropped and counted.
+    std::fs::write(d.join("fan.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3 1 2 3 1 2 3\n").unwrap();
+    let err = render_warnings(d, "[[mesh]]\nfile = \"fan.obj\"\nmaterial = \"white\"\n");
+    assert!(err.contains("fan.obj") && err.contains("4 of 7 triangles have zero area"), "{err}");
+}

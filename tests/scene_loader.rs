@@ -312,8 +312,12 @@ fn unknown_keys_are_warnings_naming_table_and_line() {
     assert_eq!(albedo, Vec3::splat(0.5));
     assert_eq!(loaded.data.meshes.len(), 1);
 
-    // A clean file has no warnings.
-    assert!(load_with(dir.path(), "").unwrap().warnings.is_empty());
+    // A clean file has no warnings (one without geometry gets that one).
+    let clean = "[materials.m]\ntype = \"diffuse\"\nalbedo = 0.5\n\
+                 [[shape]]\ntype = \"box\"\nmaterial = \"m\"\n";
+    assert_eq!(load_with(dir.path(), clean).unwrap().warnings, Vec::<String>::new());
+    let bare = load_with(dir.path(), "").unwrap().warnings;
+    assert!(bare.len() == 1 && bare[0].contains("no geometry"), "{bare:?}");
 }
 
 #[test]

@@ -522,6 +522,13 @@ impl Builder<'_> {
             LightData::Environment { radiance } => emits(*radiance),
         }) || self.meshes.iter().any(|m| emits(m.emission))
             || self.spheres.iter().any(|s| emits(s.emission));
+        if self.meshes.is_empty() && self.spheres.is_empty() {
+            self.warnings.warn(format!(
+                "{}: the scene has no geometry (no mesh, shape or generated mesh with a face): \
+                 nothing for rays to hit",
+                self.toml_path.display()
+            ));
+        }
         if !has_light {
             return Err(SceneError::invalid(
                 self.toml_path,
@@ -660,6 +667,30 @@ impl Builder<'_> {
             if normals.iter().any(|n| *n == Vec3::ZERO || !n.is_finite()) {
                 local.normals = None;
             }
+        }
+        // Zero-area triangles (repeated or collinear corners, e.g. the fan of a degenerate
+        // polygon) can never be hit and would be lights of zero area: dropped, counted.
+        let all = local.triangles.len();
+        let positions = &local.positions;
+        local.triangles.retain(|t| {
+            let [a, b, c] = t.map(|i| positions[i as usize]);
+            (b - a).cross(c - a).length_squared() > 0.0
+        });
+        let dropped = all - local.triangles.len();
+        let at = format!("{}: {key} '{name}'", self.toml_path.display());
+        if local.triangles.is_empty() && all > 0 {
+            let light = if emission.max_element() > 0.0 {
+                "; it emits light, but a light without area has no power"
+            } else {
+                ""
+            };
+            self.warnings
+                .warn(format!("{at}: no faces kept: all {all} triangles have zero area{light}"));
+            return Ok(());
+        }
+        if dropped > 0 {
+            self.warnings
+                .warn(format!("{at}: {dropped} of {all} triangles have zero area; dropped"));
         }
         self.meshes.push(Mesh {
             name,

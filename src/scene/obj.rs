@@ -29,6 +29,8 @@ use std::path::{Path, PathBuf};
 pub const MAX_OBJ_BYTES: u64 = 2 << 30;
 /// Largest MTL file read.
 pub const MAX_MTL_BYTES: u64 = 64 << 20;
+/// Most corners of one OBJ face (it becomes corners − 2 fan triangles).
+pub const MAX_FACE_CORNERS: usize = 1 << 16;
 
 /// The triangles of one OBJ object/group with one material.
 #[derive(Debug, Clone, PartialEq)]
@@ -311,6 +313,16 @@ fn prescan_obj(
             "f" => {
                 let mut vertices = Vec::new();
                 for word in args_of(rest) {
+                    if vertices.len() == MAX_FACE_CORNERS {
+                        let corners = args_of(rest).count();
+                        return Err(perr(
+                            line,
+                            format!(
+                                "face with {corners} corners: more than the limit of \
+                                 {MAX_FACE_CORNERS} (split it into smaller faces)"
+                            ),
+                        ));
+                    }
                     vertices.push(parse_face_vertex(word, [nv, nvt, nvn], path, line)?);
                 }
                 if vertices.len() < 3 {
