@@ -362,6 +362,9 @@ fn validate(args: &RenderArgs) -> Result<Budget, String> {
     if !args.exposure.is_finite() {
         return Err("--exposure must be a finite number".into());
     }
+    if args.aov_samples == 0 {
+        return Err("--aov-samples 0 is impossible: give at least 1 probe per pixel".into());
+    }
     if let Some(s) = args.checkpoint_every {
         if !(s.is_finite() && (0.0..1e9).contains(&s)) {
             return Err(format!("--checkpoint-every {s} is impossible: give seconds, 0 or more"));

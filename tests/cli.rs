@@ -537,3 +537,14 @@ fn absurd_faces_are_refused_and_degenerate_fan_triangles_dropped_with_a_count() 
     let err = render_warnings(d, "[[mesh]]\nfile = \"fan.obj\"\nmaterial = \"white\"\n");
     assert!(err.contains("fan.obj") && err.contains("4 of 7 triangles have zero area"), "{err}");
 }
+
+#[test]
+fn zero_aov_samples_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["--algo", "vcm", "--aov", "footprint", "--aov-samples", "0", "-o", "x.exr"];
+    fails_with(&render_tiny(dir.path(), "cornell-box", &args), &["--aov-samples 0"]);
+    assert!(!dir.path().join("x.exr").exists());
+    let args = ["--algo", "vcm", "--aov", "footprint", "--aov-samples", "1", "-o", "x.exr"];
+    let o = render_tiny(dir.path(), "cornell-box", &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

@@ -591,8 +591,46 @@ fn mtl_values_tobj_would_panic_on_are_errors_with_lines() {
     }
     let err = obj_err(dir.path(), QUAD_OBJ, "newmtl grey\nKd 1.5\n");
     assert_contains(&err, &["quad.mtl:1:", "grey", "albedo"]);
-    let err = obj_err(dir.path(), QUAD_OBJ, "newmtl grey\nillum 7\nNi 0\n");
-    assert_contains(&err, &["quad.mtl:1:", "Ni"]);
+    // Ni problems are reported at the Ni line, not at the newmtl line.
+    let err = obj_err(dir.path(), QUAD_OBJ, "newmtl grey\nillum 7\nKd 0.5\nNi 0\n");
+    assert_contains(&err, &["quad.mtl:4:", "Ni", "grey", "> 0"]);
+    let err = obj_err(dir.path(), QUAD_OBJ, "newmtl grey\nillum 7\nNi -1\n");
+    assert_contains(&err, &["quad.mtl:3:", "Ni", "negative"]);
+    let err = obj_err(dir.path(), QUAD_OBJ, "newmtl grey\nillum 2\n\nNi -1\n");
+    assert_contains(&err, &["quad.mtl:4:", "Ni"]);
+}
+
+#[test]
+fn wording_duplicate_tables_empty_file_names_and_transform_arrays() {
+    let dir = tempdir();
+    let table = "[materials.m]\ntype = \"diffuse\"\nalbedo = 0.5\n";
+    let toml = format!("{BASE}\n{table}{table}");
+    let first = toml.lines().position(|l| l == "[materials.m]").unwrap() + 1;
+    let err = load_err(dir.path(), &toml);
+    assert_contains(
+        &err,
+        &["scene.toml:", "[materials.m]", "defined twice", &format!("first on line {first}")],
+    );
+    assert!(!err.contains("invalid table header"), "{err}");
+
+    let mesh = "[[mesh]]\nfile = \"\"\nmaterial = \"m\"\n";
+    let err = load_err(dir.path(), &format!("{BASE}\n{table}{mesh}"));
+    assert_contains(&err, &["scene.toml", "mesh[0].file", "empty"]);
+    assert!(!err.contains("directory"), "{err}");
+
+    let shape = "[[shape]]\ntype = \"box\"\nmaterial = \"m\"\n";
+    let matrix = "transform = [[2, 2, 2], [0, 90, 0], [0, 1, 0]]\n";
+    let err = load_err(dir.path(), &format!("{BASE}\n{table}{shape}{matrix}"));
+    assert_contains(&err, &["scene.toml", "`transform` as a table", "not read as a matrix"]);
+    let err = load_err(
+        dir.path(),
+        &format!("{BASE}\n{table}{mesh}{matrix}").replace("\"\"", "\"a.obj\""),
+    );
+    assert_contains(&err, &["scene.toml", "`transform` as a table"]);
+    // The table form still works.
+    let table_form = "transform = { scale = 2, rotate = [0, 90, 0], translate = [0, 1, 0] }\n";
+    let loaded = load_with(dir.path(), &format!("{table}{shape}{table_form}")).unwrap();
+    assert_eq!(loaded.data.meshes.len(), 1);
 }
 
 #[test]

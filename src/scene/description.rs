@@ -146,12 +146,46 @@ pub enum MaterialDesc {
 }
 
 /// `transform = { scale = …, rotate = […], translate = […] }`: scale, then rotate about X,
-/// Y, Z (degrees), then translate.
-#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+/// Y, Z (degrees), then translate. Only a table: serde would read an array such as
+/// `[[2, 2, 2], [0, 90, 0], [0, 1, 0]]` as `[scale, rotate, translate]`, which looks like a
+/// matrix and is not one, so an array is refused.
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct TransformDesc {
     pub scale: Option<Triple>,
     pub rotate: Option<[f32; 3]>,
     pub translate: Option<[f32; 3]>,
+}
+
+/// [`TransformDesc`]'s fields, read by serde's derived code (from a table only).
+#[derive(Deserialize)]
+struct TransformFields {
+    scale: Option<Triple>,
+    rotate: Option<[f32; 3]>,
+    translate: Option<[f32; 3]>,
+}
+
+impl<'de> Deserialize<'de> for TransformDesc {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<TransformDesc, D::Error> {
+        struct TableOnly;
+
+        impl<'de> Visitor<'de> for TableOnly {
+            type Value = TransformDesc;
+
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(
+                    "`transform` as a table such as { scale = 2, rotate = [0, 90, 0], translate = [0, 1, \
+                     0] } (an array is not read as a matrix)",
+                )
+            }
+
+            fn visit_map<A: de::MapAccess<'de>>(self, map: A) -> Result<TransformDesc, A::Error> {
+                let f = TransformFields::deserialize(de::value::MapAccessDeserializer::new(map))?;
+                Ok(TransformDesc { scale: f.scale, rotate: f.rotate, translate: f.translate })
+            }
+        }
+
+        deserializer.deserialize_map(TableOnly)
+    }
 }
 
 /// `[[mesh]]`: triangles from an OBJ file.

@@ -227,6 +227,26 @@ pub(crate) fn make_glossy(
     }
 }
 
+/// For toml's "invalid table header / duplicate key `K` in table `T`" at byte `at` of
+/// `text`: a message naming the table and the line where it was first defined.
+fn duplicate_table(text: &str, at: usize, message: &str) -> Option<String> {
+    if !message.starts_with("invalid table header") || !message.contains("duplicate key") {
+        return None;
+    }
+    let line_start = text[..at.min(text.len())].rfind('\n').map_or(0, |i| i + 1);
+    let header = text[line_start..].lines().next()?.trim();
+    let header = header.split('#').next().unwrap_or(header).trim();
+    let name = header.trim_start_matches('[').trim_end_matches(']').trim();
+    let normalised = |h: &str| h.split('#').next().unwrap_or(h).replace(' ', "");
+    let first = text[..line_start]
+        .lines()
+        .position(|l| normalised(l.trim()) == normalised(header))
+        .map_or(String::new(), |i| format!(" (first on line {})", i + 1));
+    Some(format!(
+        "table [{name}] is defined twice{first}: each table may appear only once (merge the two)"
+    ))
+}
+
 /// `name` of serde's "missing field `name`" message.
 fn missing_field(message: &str) -> Option<&str> {
     let rest = message.strip_prefix("missing field `")?;
@@ -252,6 +272,10 @@ fn load_into(
                 let at = line.map(|l| format!(" on line {l}")).unwrap_or_default();
                 message.push_str(&format!(" (is `{key}`{at} a misspelling of `{missing}`?)"));
             }
+        }
+        if let Some(better) = e.span().and_then(|span| duplicate_table(text, span.start, &message))
+        {
+            message = better;
         }
         match e.span() {
             Some(span) => {
@@ -581,6 +605,9 @@ impl Builder<'_> {
             overrides.insert(mtl_name.as_str(), id);
         }
 
+        if desc.file.trim().is_empty() {
+            return Err(self.err(&format!("{key}.file"), "is empty: name an OBJ file"));
+        }
         let obj_path = self.base_dir.join(&desc.file);
         let toml_name = self.toml_path.file_name().unwrap_or_default().to_string_lossy();
         let options = ObjOptions {

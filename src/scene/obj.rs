@@ -480,22 +480,33 @@ fn load_mtl(
         .iter()
         .enumerate()
         .map(|(i, m)| {
-            let line = names.get(i).filter(|(n, _)| *n == m.name).map_or(0, |(_, l)| *l);
-            convert_mtl(m, path, line, warnings)
+            let lines = names.get(i).filter(|l| l.name == m.name);
+            let line = lines.map_or(0, |l| l.newmtl);
+            let ni_line = lines.and_then(|l| l.ni).unwrap_or(line);
+            convert_mtl(m, path, (line, ni_line), warnings)
         })
         .collect::<Result<Vec<_>, _>>()?;
     Ok((Ok((materials, map)), converted))
 }
 
+/// Where an MTL material's statements are, for messages.
+struct MtlLines {
+    name: String,
+    /// Line of its `newmtl`.
+    newmtl: usize,
+    /// Line of its (last) `Ni`.
+    ni: Option<usize>,
+}
+
 /// MTL text tobj can read safely: only supported statements, colours with three numbers.
-/// Returns it and the `(name, line)` of each `newmtl`.
+/// Returns it and the lines of each material, in `newmtl` order.
 fn normalise_mtl(
     text: &str,
     path: &Path,
     warnings: &mut Warnings,
-) -> Result<(String, Vec<(String, usize)>), SceneError> {
+) -> Result<(String, Vec<MtlLines>), SceneError> {
     let mut out = String::with_capacity(text.len());
-    let mut names: Vec<(String, usize)> = Vec::new();
+    let mut names: Vec<MtlLines> = Vec::new();
     let mut seen = HashSet::new();
     let file = path.display();
     let perr = |line: usize, message: String| SceneError::parse(path, line, message);
@@ -534,7 +545,7 @@ fn normalise_mtl(
                 ));
             }
             let _ = writeln!(out, "newmtl {rest}");
-            names.push((rest.to_string(), line));
+            names.push(MtlLines { name: rest.to_string(), newmtl: line, ni: None });
             continue;
         }
         if names.is_empty() {
@@ -592,6 +603,12 @@ fn normalise_mtl(
             }
             "Ni" => {
                 let x = number(args.next(), "Ni", line)?;
+                if x < 0.0 {
+                    return Err(perr(line, format!("Ni: negative index of refraction {x}")));
+                }
+                if let Some(last) = names.last_mut() {
+                    last.ni = Some(line);
+                }
                 let _ = writeln!(out, "Ni {x:?}");
             }
             "d" | "Tr" => {
@@ -629,10 +646,11 @@ fn normalise_mtl(
 /// `illum 3` → mirror (`Ks`, default 1); `illum 4/6/7` with `Ni` → dielectric (`ior = Ni`);
 /// `Ks > 0` with `Ns` → glossy (Phong exponent `Ns`, diffuse `Kd`); otherwise diffuse `Kd`
 /// (default 0.8). `Ke` becomes the emission of the faces using it.
+/// `lines`: of its `newmtl` and of its `Ni` (the `newmtl` line if it has none).
 fn convert_mtl(
     m: &tobj::Material,
     file: &Path,
-    line: usize,
+    (line, ni_line): (usize, usize),
     warnings: &mut Warnings,
 ) -> Result<MtlMaterial, SceneError> {
     let kd = m.diffuse.map_or(Vec3::splat(0.8), Vec3::from);
@@ -648,10 +666,15 @@ fn convert_mtl(
         }
         (Some(illum @ (4 | 6 | 7)), Some(ni)) => {
             if ni <= 0.0 {
-                return Err(err(format!(
-                    "Ni (index of refraction) must be > 0 for a dielectric (illum {illum}), got \
-                     {ni}"
-                )));
+                return Err(SceneError::parse(
+                    file,
+                    ni_line,
+                    format!(
+                        "material '{}': Ni (index of refraction) must be > 0 for a dielectric \
+                         (illum {illum}), got {ni}",
+                        m.name
+                    ),
+                ));
             }
             Material::Dielectric { ior: ni, tint: Vec3::ONE }
         }
