@@ -338,6 +338,10 @@ fn an_output_that_is_one_of_the_renders_inputs_is_refused_and_the_input_kept() {
         &render_tiny(d, &scene, &["--checkpoint", "t.obj", "--checkpoint-every", "0"]),
         &["the checkpoint", "t.obj"],
     );
+    let o = ovcm(&["profile", &scene, "--spp", "1", "--width", "8", "--json", "t.obj"], d);
+    fails_with(&o, &["--json", "t.obj", "a file the scene reads"]);
+    let o = ovcm(&["merge", "a.exr", "-o", "./m.mtl"], d);
+    fails_with(&o, &["m.mtl"]);
     let after: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(d.join(f)).unwrap()).collect();
     assert_eq!(before, after, "no input changed");
 
