@@ -698,7 +698,7 @@ fn run_merge(parts: &[PathBuf], output: &Path, exposure: f32) -> CliResult {
     }
     let merged = merge::merge(read)?;
     for w in &merged.warnings {
-        eprintln!("warning: {w}");
+        eprintln!("warning: {}", ovcm::scene::error::printable(w));
     }
     let image = merged.film.to_image();
     image_io::write_exr_with_sums(output, &image, &merged.metadata, &merged.film, &merged.slice)
