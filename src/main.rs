@@ -429,21 +429,17 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     let checkpoint_path =
         args.checkpoint.clone().unwrap_or_else(|| output.with_extension("checkpoint"));
     // Fail before a long render, not after it.
-    let mut outputs = vec![
-        ("the output (-o)", output.as_path()),
-        ("the PNG beside the output", png.as_path()),
-        ("the checkpoint", checkpoint_path.as_path()),
-    ];
+    let mut outputs =
+        vec![("the output (-o)", output.as_path()), ("the PNG beside the output", png.as_path())];
     if let Some(stats) = &args.stats_json {
         outputs.push(("--stats-json", stats.as_path()));
     }
-    let inputs = scene_inputs(&loaded.files);
-    ovcm::files::check_not_inputs(&outputs, &inputs)?;
     if let Some(resume) = &args.resume {
-        // Resuming overwrites the checkpoint it continues (that is its purpose), nothing else.
-        let others: Vec<_> = outputs.iter().copied().filter(|o| o.0 != "the checkpoint").collect();
-        ovcm::files::check_not_inputs(&others, &[("the --resume checkpoint", resume.as_path())])?;
+        // Resuming overwrites the checkpoint it continues (its purpose), no other output.
+        ovcm::files::check_not_inputs(&outputs, &[("the --resume checkpoint", resume.as_path())])?;
     }
+    outputs.push(("the checkpoint", checkpoint_path.as_path()));
+    ovcm::files::check_not_inputs(&outputs, &scene_inputs(&loaded.files))?;
     ovcm::files::check_exr_extension("-o", &output)?;
     ovcm::files::check_distinct(&outputs)?;
     for (_, path) in &outputs {

@@ -96,3 +96,17 @@ impl Warnings {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn control_characters_are_escaped_in_warnings() {
+        assert_eq!(printable("a\u{1b}[31mb\rc\u{0}\nd\te"), "a\\u{1b}[31mb\\rc\\u{0}\nd\te");
+        let mut w = Warnings::new();
+        w.warn("bad \u{7} bell");
+        w.warn_once("k", || "bad \u{1b} escape".to_owned());
+        assert_eq!(w.messages(), ["bad \\u{7} bell", "bad \\u{1b} escape"]);
+    }
+}
