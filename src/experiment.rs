@@ -172,6 +172,8 @@ struct Planned {
     height: u32,
     reference: Option<(PathBuf, Image)>,
     reference_note: Option<String>,
+    /// Every file the scene read ([`loader::LoadedScene::files`]) and its reference, if any.
+    inputs: Vec<PathBuf>,
 }
 
 /// The scenes a run names, or the bundled ones with a reference.
@@ -199,7 +201,8 @@ fn find_reference(config: &Config, scene_dir: &Path, name: &str) -> bool {
 
 fn plan(config: &Config, arg: &str) -> Result<Planned, String> {
     let path = bundled::resolve_scene(Some(arg)).map_err(|e| e.to_string())?;
-    let data = loader::load_scene(&path).map_err(|e| e.to_string())?;
+    let loaded = loader::load_scene_reporting(&path).map_err(|e| e.to_string())?;
+    let (data, mut inputs) = (loaded.data, loaded.files);
     let scene_dir = if path.is_dir() {
         path.clone()
     } else {
@@ -210,6 +213,7 @@ fn plan(config: &Config, arg: &str) -> Result<Planned, String> {
     let reference = match reference_path {
         Some(p) => {
             let (image, _) = image_io::read_exr(&p).map_err(|e| format!("reference: {e}"))?;
+            inputs.push(p.clone());
             Some((p, image))
         }
         None => None,
@@ -238,7 +242,7 @@ fn plan(config: &Config, arg: &str) -> Result<Planned, String> {
             None
         }
     };
-    Ok(Planned { data, width, height, reference, reference_note })
+    Ok(Planned { data, width, height, reference, reference_note, inputs })
 }
 
 /// Runs the experiment, writes its images and reports, and returns what it measured. Errors
@@ -284,6 +288,11 @@ pub fn run(config: &Config) -> Result<Report, String> {
     }
     image_io::check_writable(config.out.join("report.md")).map_err(|e| e.to_string())?;
     if let Some(json) = &config.json {
+        let inputs: Vec<(&str, &Path)> = planned
+            .iter()
+            .flat_map(|p| p.inputs.iter().map(|f| ("a file the experiment reads", f.as_path())))
+            .collect();
+        crate::files::check_not_inputs(&[("--json", json.as_path())], &inputs)?;
         image_io::check_writable(json).map_err(|e| e.to_string())?;
     }
     for p in &planned {
@@ -355,7 +364,7 @@ fn run_scene(
     run_index: &mut u64,
     per_run: u64,
 ) -> Result<SceneReport, String> {
-    let Planned { data, width, height, reference, reference_note } = planned;
+    let Planned { data, width, height, reference, reference_note, .. } = planned;
     let name = data.name.clone();
     let max_depth = config.max_depth.unwrap_or(data.max_depth);
     let triangles: usize = data.meshes.iter().map(|m| m.triangles.len()).sum();

@@ -316,6 +316,17 @@ fn bad_input_is_refused_naming_it() {
         &["file"],
     );
     assert_eq!(std::fs::read_to_string(dir.path().join("file")).unwrap(), "not a folder");
+    // --json at one of the scene's files: refused, the file kept.
+    let scene = dir.path().join("scene.toml");
+    let bundled = ovcm::scene::bundled::resolve_scene(None).unwrap();
+    for entry in std::fs::read_dir(&bundled).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), dir.path().join(entry.file_name())).unwrap();
+    }
+    let before = std::fs::read(&scene).unwrap();
+    let o = run(&["scene.toml", "--algos", "pt", "--json", "./scene.toml"]);
+    fails_with(&o, &["--json", "scene.toml", "refusing to overwrite"]);
+    assert_eq!(std::fs::read(&scene).unwrap(), before);
 }
 
 #[test]
