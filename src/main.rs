@@ -177,7 +177,8 @@ struct RenderArgs {
     height: Option<u32>,
     #[command(flatten)]
     run: RunArgs,
-    /// Output EXR (default: renders/SCENE-ALGO.exr); a PNG is written beside it.
+    /// Output EXR, ending in .exr (default: renders/SCENE-ALGO.exr); a PNG is written beside
+    /// it.
     #[arg(short, long)]
     output: Option<PathBuf>,
     #[command(flatten)]
