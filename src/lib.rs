@@ -14,6 +14,7 @@ pub mod compare;
 #[allow(unsafe_code)]
 pub mod embree;
 pub mod experiment;
+pub mod files;
 pub mod film;
 pub mod footprint;
 pub mod frame;

@@ -60,7 +60,7 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
         /// Exposure of the PNG in stops.
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
         exposure: f32,
     },
     /// Run algorithms × scenes at one budget: renders, σ images, s̄, relMSE and efficiency,
@@ -80,12 +80,12 @@ struct ProfileArgs {
     #[arg(long, value_enum, default_value_t = Algorithm::Vcm)]
     algo: Algorithm,
     /// Iterations (samples per pixel) of each of the two renders.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, default_value_t = 4)]
     spp: u32,
     /// Resolution [default: the scene's test resolution].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     width: Option<u32>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     height: Option<u32>,
     #[command(flatten)]
     run: RunArgs,
@@ -105,16 +105,16 @@ struct ExperimentArgs {
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = ovcm::experiment::DEFAULT_ALGORITHMS)]
     algos: Vec<Algorithm>,
     /// Iterations per run [default: 16].
-    #[arg(long, conflicts_with = "time")]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, conflicts_with = "time")]
     iterations: Option<u32>,
     /// Seconds per run instead of a fixed number of iterations.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     time: Option<f64>,
     /// Image width [default: the reference's, else the scene's test resolution; keeps the
     /// aspect ratio if only one is given].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     width: Option<u32>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     height: Option<u32>,
     #[command(flatten)]
     run: RunArgs,
@@ -132,7 +132,7 @@ struct ExperimentArgs {
     heuristics: HeuristicArgs,
     /// Memory a run may use (e.g. 8G) instead of what the machine has: runs whose estimate
     /// exceeds it are reported as not run.
-    #[arg(long, value_name = "SIZE")]
+    #[arg(long, allow_hyphen_values = true, value_name = "SIZE")]
     max_memory: Option<String>,
     /// No progress bar.
     #[arg(long, short)]
@@ -146,17 +146,17 @@ struct RenderArgs {
     #[arg(long, value_enum, default_value_t = Algorithm::Pt)]
     algo: Algorithm,
     /// Samples (iterations) per pixel [default: 16]; of a slice, its iterations.
-    #[arg(long, visible_alias = "iterations", conflicts_with = "time")]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, visible_alias = "iterations", conflicts_with = "time")]
     spp: Option<u32>,
     /// Render the slice of iterations K..K+N of a longer render (N: --iterations); the EXR
     /// gets the sum layers that `ovcm merge` combines.
-    #[arg(long, value_name = "K")]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, value_name = "K")]
     first_iteration: Option<u32>,
     /// Write the sum layers into the EXR even for a whole render (to merge it later).
     #[arg(long)]
     keep_sums: bool,
     /// Write a checkpoint every SECONDS (0: after every iteration), and at the end.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, allow_negative_numbers = true, value_name = "SECONDS")]
     checkpoint_every: Option<f64>,
     /// Checkpoint file [default: the output with extension .checkpoint]. Also written on
     /// Ctrl-C.
@@ -167,19 +167,20 @@ struct RenderArgs {
     #[arg(long, value_name = "CHECKPOINT")]
     resume: Option<PathBuf>,
     /// Memory the render may use (e.g. 8G), instead of what the machine has available.
-    #[arg(long, value_name = "SIZE")]
+    #[arg(long, allow_hyphen_values = true, value_name = "SIZE")]
     max_memory: Option<String>,
     /// Render for this many seconds instead of a fixed sample count.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     time: Option<f64>,
     /// Image width (default: the scene's; keeps the aspect ratio if only one is given).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     width: Option<u32>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     height: Option<u32>,
     #[command(flatten)]
     run: RunArgs,
-    /// Output EXR (default: renders/SCENE-ALGO.exr); a PNG is written beside it.
+    /// Output EXR, ending in .exr (default: renders/SCENE-ALGO.exr); a PNG is written beside
+    /// it.
     #[arg(short, long)]
     output: Option<PathBuf>,
     #[command(flatten)]
@@ -193,7 +194,7 @@ struct RenderArgs {
     technique: Option<(u32, u32)>,
     /// Only the contributions of paths with exactly K segments (any algorithm; with
     /// --technique, that technique's paths of that length): one bounce count at a time.
-    #[arg(long, value_name = "K")]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, value_name = "K")]
     path_length: Option<u32>,
     /// Trace each view vertex's connection shadow rays as Embree packets (the same image).
     #[arg(long)]
@@ -204,13 +205,13 @@ struct RenderArgs {
     #[arg(long, value_delimiter = ',')]
     aov: Vec<ovcm::aov::Aov>,
     /// Jittered probes per pixel for `--aov`.
-    #[arg(long, default_value_t = ovcm::aov::DEFAULT_SAMPLES)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, default_value_t = ovcm::aov::DEFAULT_SAMPLES)]
     aov_samples: u32,
     /// Write render statistics as JSON to this file.
     #[arg(long)]
     stats_json: Option<PathBuf>,
     /// Exposure of the PNG in stops.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
     exposure: f32,
     /// No progress bar.
     #[arg(long, short)]
@@ -221,12 +222,12 @@ struct RenderArgs {
 #[derive(Args)]
 struct RunArgs {
     /// Longest path in segments (default: the scene's).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     max_depth: Option<u32>,
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>, default_value_t = 1)]
     seed: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
+    /// Worker threads (default: all cores; at most 4 × the cores).
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>)]
     threads: Option<usize>,
 }
 
@@ -235,10 +236,7 @@ impl RunArgs {
         if self.max_depth == Some(0) {
             return Err("--max-depth must be at least 1".into());
         }
-        if self.threads == Some(0) {
-            return Err("--threads must be at least 1".into());
-        }
-        Ok(())
+        render::check_threads(self.threads)
     }
 }
 
@@ -246,22 +244,30 @@ impl RunArgs {
 #[derive(Args)]
 struct HeuristicArgs {
     /// Light sub-paths per iteration for bidirectional algorithms (default: one per pixel).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>)]
     light_paths: Option<usize>,
     /// Initial merging radius, relative to the scene's bounding-sphere radius.
-    #[arg(long, default_value_t = ovcm::integrator::vcm::DEFAULT_RADIUS_FACTOR)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        default_value_t = ovcm::integrator::vcm::DEFAULT_RADIUS_FACTOR
+    )]
     radius: f32,
     /// Radius reduction exponent α in (0, 1]: r_i = r0 (i + 1)^((α − 1)/2).
-    #[arg(long, default_value_t = ovcm::integrator::vcm::DEFAULT_RADIUS_ALPHA)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        default_value_t = ovcm::integrator::vcm::DEFAULT_RADIUS_ALPHA
+    )]
     radius_alpha: f32,
     /// OVCM: the exponent c added to the footprint ratio's power (Eq. 10; 0 gives Eq. 4).
-    #[arg(long, default_value_t = ovcm::footprint::DEFAULT_EXPONENT)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = ovcm::footprint::DEFAULT_EXPONENT)]
     ovcm_c: f32,
     /// OVCM: the ϵ of the footprint's solid-angle step (Eq. 5).
-    #[arg(long, default_value_t = ovcm::footprint::DEFAULT_EPSILON)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = ovcm::footprint::DEFAULT_EPSILON)]
     ovcm_eps: f32,
     /// VCM*: counters in its photon-density grid (4 bytes each), its memory bound.
-    #[arg(long, default_value_t = 1 << 20, value_parser = clap::value_parser!(usize))]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>, default_value_t = 1 << 20)]
     density_cells: usize,
 }
 
@@ -331,7 +337,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
-            eprintln!("error: {message}");
+            eprintln!("error: {}", ovcm::scene::error::printable(&message));
             ExitCode::FAILURE
         }
     }
@@ -367,6 +373,9 @@ fn validate(args: &RenderArgs) -> Result<Budget, String> {
     if !args.exposure.is_finite() {
         return Err("--exposure must be a finite number".into());
     }
+    if args.aov_samples == 0 {
+        return Err("--aov-samples 0 is impossible: give at least 1 probe per pixel".into());
+    }
     if let Some(s) = args.checkpoint_every {
         if !(s.is_finite() && (0.0..1e9).contains(&s)) {
             return Err(format!("--checkpoint-every {s} is impossible: give seconds, 0 or more"));
@@ -391,7 +400,8 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
 
     let scene_path = bundled::resolve_scene(args.scene.as_deref()).map_err(|e| e.to_string())?;
     let scene_file = loader::scene_file_path(&scene_path).map_err(|e| e.to_string())?;
-    let data = loader::load_scene(&scene_path).map_err(|e| e.to_string())?;
+    let loaded = loader::load_scene_reporting(&scene_path).map_err(|e| e.to_string())?;
+    let data = loaded.data;
     let (width, height) =
         render::resolution(args.width, args.height, (data.camera.width, data.camera.height))?;
     let slice = args.first_iteration.is_some();
@@ -430,11 +440,21 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     let checkpoint_path =
         args.checkpoint.clone().unwrap_or_else(|| output.with_extension("checkpoint"));
     // Fail before a long render, not after it.
-    for path in [&output, &png, &checkpoint_path] {
-        image_io::check_writable(path).map_err(|e| e.to_string())?;
-    }
+    let mut outputs =
+        vec![("the output (-o)", output.as_path()), ("the PNG beside the output", png.as_path())];
     if let Some(stats) = &args.stats_json {
-        image_io::check_writable(stats).map_err(|e| e.to_string())?;
+        outputs.push(("--stats-json", stats.as_path()));
+    }
+    if let Some(resume) = &args.resume {
+        // Resuming overwrites the checkpoint it continues (its purpose), no other output.
+        ovcm::files::check_not_inputs(&outputs, &[("the --resume checkpoint", resume.as_path())])?;
+    }
+    outputs.push(("the checkpoint", checkpoint_path.as_path()));
+    ovcm::files::check_not_inputs(&outputs, &scene_inputs(&loaded.files))?;
+    ovcm::files::check_exr_extension("-o", &output)?;
+    ovcm::files::check_distinct(&outputs)?;
+    for (_, path) in &outputs {
+        image_io::check_writable(path).map_err(|e| e.to_string())?;
     }
     let identity = RenderIdentity::new(&scene_file, &data, &settings)
         .map_err(|e| format!("{}: cannot read the scene file: {e}", scene_file.display()))?;
@@ -589,6 +609,17 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     Ok(if interrupted { Finished::Interrupted } else { Finished::Complete })
 }
 
+/// The files a scene read, with their roles, for [`ovcm::files::check_not_inputs`].
+fn scene_inputs(files: &[PathBuf]) -> Vec<(&'static str, &Path)> {
+    files
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            (if i == 0 { "the scene file" } else { "a file the scene reads" }, f.as_path())
+        })
+        .collect()
+}
+
 /// The start of a resumed render: the checkpoint's state, if it is of this scene, these
 /// settings and this slice, and within the budget.
 fn resume_from(
@@ -621,6 +652,16 @@ fn resume_from(
     Ok(RenderStart { first_iteration, film: Some(film), seconds: meta.seconds, rays: meta.rays })
 }
 
+/// A whole number option value (`--spp`, `--width`, …): a negative one gets its own message
+/// rather than clap's "unexpected argument" or "invalid digit".
+fn whole<T: std::str::FromStr>(text: &str) -> Result<T, String> {
+    let text = text.trim();
+    if text.starts_with('-') && text[1..].parse::<f64>().is_ok() {
+        return Err(format!("{text} is negative: give a whole number ≥ 0"));
+    }
+    text.parse::<T>().map_err(|_| format!("{text:?} is not a whole number (or is too large)"))
+}
+
 fn parse_technique(text: &str) -> Result<(u32, u32), String> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     match parts.as_slice() {
@@ -650,7 +691,11 @@ fn run_merge(parts: &[PathBuf], output: &Path, exposure: f32) -> CliResult {
         return Err("--exposure must be a finite number".into());
     }
     let png = image_io::png_path_for(output);
-    for path in [output, png.as_path()] {
+    let outputs = [("the output (-o)", output), ("the PNG beside the output", png.as_path())];
+    let inputs: Vec<_> = parts.iter().map(|p| ("the slice", p.as_path())).collect();
+    ovcm::files::check_not_inputs(&outputs, &inputs)?;
+    ovcm::files::check_exr_extension("-o", output)?;
+    for (_, path) in outputs {
         image_io::check_writable(path).map_err(|e| e.to_string())?;
     }
     let mut read = Vec::with_capacity(parts.len());
@@ -660,7 +705,7 @@ fn run_merge(parts: &[PathBuf], output: &Path, exposure: f32) -> CliResult {
     }
     let merged = merge::merge(read)?;
     for w in &merged.warnings {
-        eprintln!("warning: {w}");
+        eprintln!("warning: {}", ovcm::scene::error::printable(w));
     }
     let image = merged.film.to_image();
     image_io::write_exr_with_sums(output, &image, &merged.metadata, &merged.film, &merged.slice)
@@ -764,7 +809,11 @@ fn run_profile(args: ProfileArgs) -> CliResult {
         return Err("--spp 0 is impossible: give at least 1".into());
     }
     let scene_path = bundled::resolve_scene(args.scene.as_deref()).map_err(|e| e.to_string())?;
-    let data = loader::load_scene(&scene_path).map_err(|e| e.to_string())?;
+    let loaded = loader::load_scene_reporting(&scene_path).map_err(|e| e.to_string())?;
+    let data = loaded.data;
+    if let Some(json) = &args.json {
+        ovcm::files::check_not_inputs(&[("--json", json.as_path())], &scene_inputs(&loaded.files))?;
+    }
     let (width, height) = render::resolution(args.width, args.height, data.test_resolution)?;
     let device = Device::new().map_err(|e| e.to_string())?;
     let mut settings = RenderSettings::new(args.algo, width, height, Budget::Samples(args.spp));

@@ -283,3 +283,272 @@ fn a_closed_stdout_is_not_a_panic() {
     assert!(out.status.success(), "{err}");
     assert!(dir.path().join("x.exr").exists());
 }
+
+// ---- Issue 14: never overwrite an input, never exhaust the machine, never hang -------------
+
+const TINY: [&str; 7] = ["--width", "8", "--height", "8", "--spp", "1", "--quiet"];
+
+/// `ovcm render SCENE ARGS… --width 8 --height 8 --spp 1 --quiet`.
+fn render_tiny(dir: &Path, scene: &str, args: &[&str]) -> Output {
+    let mut all = vec!["render", scene];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&TINY);
+    ovcm(&all, dir)
+}
+
+/// Runs ovcm, killing it (and failing the test) if it has not finished within 20 s.
+fn ovcm_within_20s(args: &[&str], dir: &Path) -> Output {
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ovcm"))
+        .args(args)
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > std::time::Duration::from_secs(20) {
+            child.kill().unwrap();
+            panic!("ovcm {args:?} hangs");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+const TRIANGLE_OBJ: &str = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl red\nf 1 2 3\n";
+const RED_MTL: &str = "newmtl red\nKd 0.5 0.1 0.1\n";
+
+#[test]
+fn an_output_that_is_one_of_the_renders_inputs_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("t.obj"), TRIANGLE_OBJ).unwrap();
+    std::fs::write(d.join("m.mtl"), RED_MTL).unwrap();
+    let scene = write_scene(d, "[[mesh]]\nfile = \"t.obj\"\n");
+    let files = ["scene.toml", "t.obj", "m.mtl"];
+    let before: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(d.join(f)).unwrap()).collect();
+    fails_with(&render_tiny(d, &scene, &["-o", "scene.toml"]), &["-o", "the scene file"]);
+    fails_with(&render_tiny(d, &scene, &["-o", "./t.obj"]), &["t.obj", "an input"]);
+    // The PNG beside `m.exr` would be… not the MTL, but the stats JSON may be anything.
+    fails_with(&render_tiny(d, &scene, &["--stats-json", "m.mtl"]), &["--stats-json", "m.mtl"]);
+    fails_with(&render_tiny(d, &scene, &["--stats-json", &scene]), &["the scene file"]);
+    fails_with(
+        &render_tiny(d, &scene, &["--checkpoint", "t.obj", "--checkpoint-every", "0"]),
+        &["the checkpoint", "t.obj"],
+    );
+    let o = ovcm(&["profile", &scene, "--spp", "1", "--width", "8", "--json", "t.obj"], d);
+    fails_with(&o, &["--json", "t.obj", "a file the scene reads"]);
+    let o = ovcm(&["merge", "a.exr", "-o", "./m.mtl"], d);
+    fails_with(&o, &["m.mtl"]);
+    let after: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(d.join(f)).unwrap()).collect();
+    assert_eq!(before, after, "no input changed");
+
+    // Two outputs on one path.
+    let o = render_tiny(d, &scene, &["-o", "a.exr", "--stats-json", "a.png"]);
+    fails_with(&o, &["the PNG beside the output", "--stats-json", "same file"]);
+    assert!(!d.join("a.exr").exists());
+
+    // The --resume checkpoint: it may be continued (the checkpoint output), nothing else.
+    let ok = render_tiny(d, &scene, &["-o", "r.exr", "--checkpoint-every", "0"]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    let checkpoint = std::fs::read(d.join("r.checkpoint")).unwrap();
+    let o = render_tiny(
+        d,
+        &scene,
+        &["-o", "r.exr", "--resume", "r.checkpoint", "--stats-json", "r.checkpoint"],
+    );
+    fails_with(&o, &["--stats-json", "the --resume checkpoint"]);
+    assert_eq!(std::fs::read(d.join("r.checkpoint")).unwrap(), checkpoint);
+}
+
+#[test]
+fn the_output_image_must_be_an_exr() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for name in ["out.jpg", "out.png", "out"] {
+        fails_with(&render_tiny(d, "cornell-box", &["-o", name]), &[name, ".exr"]);
+        assert!(!d.join(name).exists(), "{name}: nothing written");
+    }
+    let ok = render_tiny(d, "cornell-box", &["-o", "OUT.EXR"]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    assert!(d.join("OUT.EXR").exists() && d.join("OUT.png").exists());
+    let o = ovcm(&["merge", "OUT.EXR", "-o", "merged.png"], d);
+    fails_with(&o, &["merged.png", ".exr"]);
+    let o = ovcm(&["merge", "OUT.EXR", "-o", "OUT.EXR"], d);
+    fails_with(&o, &["the slice", "refusing to overwrite"]);
+}
+
+#[test]
+fn compare_and_merge_refuse_a_fifo_instead_of_hanging() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let made = Command::new("mkfifo").arg(d.join("fifo.exr")).status().unwrap();
+    assert!(made.success());
+    let ok = render_tiny(d, "cornell-box", &["-o", "ref.exr", "--keep-sums"]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    let o = ovcm_within_20s(&["compare", "fifo.exr", "ref.exr"], d);
+    fails_with(&o, &["fifo.exr", "not a regular file"]);
+    let o = ovcm_within_20s(&["compare", "ref.exr", "."], d);
+    fails_with(&o, &["it is a directory"]);
+    let o = ovcm_within_20s(&["merge", "fifo.exr", "ref.exr", "-o", "m.exr"], d);
+    fails_with(&o, &["fifo.exr", "not a regular file"]);
+    let o = ovcm_within_20s(&["render", "cornell-box", "--resume", "fifo.exr", "-o", "x.exr"], d);
+    fails_with(&o, &["fifo.exr", "not a regular file"]);
+}
+
+#[test]
+fn absurd_thread_counts_are_refused_with_the_bound() {
+    let dir = tempfile::tempdir().unwrap();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let bound = (4 * cores).to_string();
+    let too_many = (4 * cores + 1).to_string();
+    for command in ["render", "profile", "experiment"] {
+        let o = ovcm_within_20s(&[command, "cornell-box", "--threads", "100000"], dir.path());
+        fails_with(&o, &["--threads 100000", &bound, "available cores"]);
+        let o = ovcm_within_20s(&[command, "cornell-box", "--threads", &too_many], dir.path());
+        fails_with(&o, &["--threads", &bound]);
+    }
+    assert!(!dir.path().join("renders").exists() && !dir.path().join("experiment").exists());
+    let o = render_tiny(dir.path(), "cornell-box", &["--threads", &bound, "-o", "x.exr"]);
+    assert!(o.status.success(), "the bound itself is fine: {}", stderr(&o));
+}
+
+#[test]
+fn a_resolution_over_the_one_documented_limit_names_the_file_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "");
+    let text = std::fs::read_to_string(&scene).unwrap();
+    for (resolution, ok) in [("[20000, 1]", false), ("[16385, 8]", false), ("[16384, 1]", true)] {
+        std::fs::write(&scene, text.replace("[16, 16]", resolution)).unwrap();
+        let o = ovcm(&["render", &scene, "-o", "x.exr", "--spp", "1", "--width", "8"], dir.path());
+        if ok {
+            assert!(o.status.success(), "{resolution}: {}", stderr(&o));
+        } else {
+            fails_with(&o, &["scene.toml", "camera.resolution", "1 … 16384"]);
+        }
+    }
+    let docs =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/scene-format.md"))
+            .unwrap();
+    let limit = format!("1 … {} each", ovcm::render::MAX_RESOLUTION);
+    assert_eq!(docs.matches(&limit).count(), 2, "both resolution keys documented: {limit}");
+    let o = ovcm(&["render", "--width", "16385", "--height", "8"], dir.path());
+    fails_with(&o, &["--width/--height", "16384"]);
+}
+
+#[test]
+fn negative_option_values_get_the_options_own_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cases: [(&[&str], &[&str]); 7] = [
+        (&["render", "--height", "-24"], &["--height", "-24 is negative"]),
+        (&["render", "--spp", "-1"], &["--spp", "-1 is negative"]),
+        (&["render", "--threads", "-2"], &["--threads", "-2 is negative"]),
+        (&["render", "--radius", "-1"], &["--radius -1 is impossible"]),
+        (&["render", "--max-memory", "-5G"], &["--max-memory", "-5G", "negative"]),
+        (&["experiment", "--max-memory", "-5G"], &["--max-memory", "negative"]),
+        (&["profile", "--width", "-8"], &["--width", "-8 is negative"]),
+    ];
+    for (args, needles) in cases {
+        let o = ovcm(args, d);
+        fails_with(&o, needles);
+        assert!(!stderr(&o).contains("unexpected argument"), "{args:?}: {}", stderr(&o));
+    }
+    // A negative exposure is a value, not an option.
+    let o = render_tiny(d, "cornell-box", &["--exposure", "-1", "-o", "x.exr"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!d.join("renders").exists());
+}
+
+#[test]
+fn a_binary_obj_is_refused_and_control_bytes_are_never_printed() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scene = write_scene(d, "[[mesh]]\nfile = \"m.obj\"\nmaterial = \"white\"\n");
+    let mut binary: Vec<u8> = (0..=255u8).cycle().take(4096).collect();
+    binary[..4].copy_from_slice(b"v 0 ");
+    std::fs::write(d.join("m.obj"), &binary).unwrap();
+    let o = render_tiny(d, &scene, &["-o", "x.exr"]);
+    fails_with(&o, &["m.obj", "not a text file", "NUL"]);
+    assert!(!o.stderr.contains(&0x1b), "no raw escape bytes: {}", stderr(&o));
+
+    // Control bytes in otherwise text lines: escaped in warnings and errors.
+    let garbage = "\x1b[31mjunk 1 2\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\r\n";
+    std::fs::write(d.join("m.obj"), garbage).unwrap();
+    let o = render_tiny(d, &scene, &["-o", "x.exr"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("\\u{1b}[31mjunk"), "escaped: {}", stderr(&o));
+    std::fs::write(d.join("m.obj"), "v 0 0 \x1b[2J\n").unwrap();
+    let o = render_tiny(d, &scene, &["-o", "x.exr"]);
+    fails_with(&o, &["m.obj:1", "\\u{1b}[2J"]);
+    let raw: Vec<u8> = o.stderr.iter().copied().filter(|&b| b < 0x20 && b != b'\n').collect();
+    assert!(raw.is_empty(), "control bytes printed: {raw:?}");
+}
+
+/// stderr of a render of the test scene with `body` added, which must succeed.
+fn render_warnings(dir: &Path, body: &str) -> String {
+    let scene = write_scene(dir, body);
+    let o = render_tiny(dir, &scene, &["-o", "x.exr"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    stderr(&o)
+}
+
+#[test]
+fn empty_meshes_powerless_lights_and_scenes_without_geometry_are_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Zero-area triangles only: a repeated corner and three collinear ones.
+    std::fs::write(d.join("flat.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n").unwrap();
+    let mesh = "[[mesh]]\nfile = \"flat.obj\"\nmaterial = \"white\"\n";
+    let err = render_warnings(d, mesh);
+    assert!(err.contains("flat.obj"), "{err}");
+    assert!(err.contains("no faces kept: all 2 triangles have zero area"), "{err}");
+    assert!(err.contains("no geometry"), "{err}");
+    assert!(!err.contains("no power"), "it does not emit: {err}");
+    // The same as a light.
+    let err = render_warnings(d, &format!("{mesh}emission = 5\n"));
+    assert!(err.contains("a light without area has no power"), "{err}");
+    // Nothing at all to hit.
+    let err = render_warnings(d, "");
+    assert!(err.contains("the scene has no geometry") && err.contains("scene.toml"), "{err}");
+    // A proper scene gets none of these.
+    std::fs::write(d.join("ok.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let err = render_warnings(d, "[[mesh]]\nfile = \"ok.obj\"\nmaterial = \"white\"\n");
+    assert!(!err.contains("zero area") && !err.contains("no geometry"), "{err}");
+}
+
+#[test]
+fn absurd_faces_are_refused_and_degenerate_fan_triangles_dropped_with_a_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A face of 5 million corners: refused at once, with the line and the limit.
+    let mut huge = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\nf");
+    huge.push_str(&" 1 2 3".repeat(5_000_000 / 3 + 1));
+    huge.push('\n');
+    std::fs::write(d.join("huge.obj"), huge).unwrap();
+    let scene = write_scene(d, "[[mesh]]\nfile = \"huge.obj\"\nmaterial = \"white\"\n");
+    let start = std::time::Instant::now();
+    let o = render_tiny(d, &scene, &["-o", "x.exr"]);
+    fails_with(
+        &o,
+        &["huge.obj:4", "5000001 corners", &ovcm::scene::obj::MAX_FACE_CORNERS.to_string()],
+    );
+    assert!(start.elapsed().as_secs() < 10, "refused quickly: {:?}", start.elapsed());
+    // A face whose fan has degenerate triangles: those are dropped and counted.
+    std::fs::write(d.join("fan.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3 1 2 3 1 2 3\n").unwrap();
+    let err = render_warnings(d, "[[mesh]]\nfile = \"fan.obj\"\nmaterial = \"white\"\n");
+    assert!(err.contains("fan.obj") && err.contains("4 of 7 triangles have zero area"), "{err}");
+}
+
+#[test]
+fn zero_aov_samples_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["--algo", "vcm", "--aov", "footprint", "--aov-samples", "0", "-o", "x.exr"];
+    fails_with(&render_tiny(dir.path(), "cornell-box", &args), &["--aov-samples 0"]);
+    assert!(!dir.path().join("x.exr").exists());
+    let args = ["--algo", "vcm", "--aov", "footprint", "--aov-samples", "1", "-o", "x.exr"];
+    let o = render_tiny(dir.path(), "cornell-box", &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

@@ -21,6 +21,7 @@ use super::shapes::{
 use super::unknown_keys;
 use super::{CameraData, LightData, MaterialId, Mesh, SceneData, SceneError, Sphere};
 use crate::material::Material;
+use crate::render::MAX_RESOLUTION;
 use crate::spectrum::Rgb;
 use glam::{Vec2, Vec3};
 use std::collections::{BTreeMap, HashMap};
@@ -35,8 +36,6 @@ pub const MAX_COORDINATE: f32 = 1.0e18;
 
 /// Largest scene file read.
 pub const MAX_TOML_BYTES: u64 = 16 << 20;
-/// Largest image side accepted for `camera.resolution` and `test_resolution`.
-pub const MAX_RESOLUTION: u32 = 65536;
 /// Largest tessellation (per direction) of an ellipsoid.
 pub const MAX_TESSELLATION: u32 = 4096;
 /// Long side of the default `test_resolution`.
@@ -81,18 +80,28 @@ impl LoadOptions {
 pub struct LoadedScene {
     pub data: SceneData,
     pub warnings: Vec<String>,
+    /// Every file the scene read: the scene file, then each OBJ and the MTL files it names
+    /// (the inputs a render must not overwrite).
+    pub files: Vec<PathBuf>,
 }
 
 /// Loads a scene folder (containing `scene.toml`) or a `.toml` file with the options of
 /// [`LoadOptions::from_env`]; warnings go to stderr.
 pub fn load_scene(path: &Path) -> Result<SceneData, SceneError> {
+    load_scene_reporting(path).map(|loaded| loaded.data)
+}
+
+/// Like [`load_scene`], but also returns the files read (the warnings, already printed to
+/// stderr, are left out).
+pub fn load_scene_reporting(path: &Path) -> Result<LoadedScene, SceneError> {
     let options = LoadOptions::from_env().map_err(|e| SceneError::invalid(path, e))?;
     let mut warnings = Warnings::new();
     let result = load_into(path, &options, &mut warnings);
     for w in warnings.messages() {
         eprintln!("warning: {w}");
     }
-    result
+    let (data, files) = result?;
+    Ok(LoadedScene { data, warnings: Vec::new(), files })
 }
 
 /// Like [`load_scene`], but returns the warnings instead of printing them.
@@ -107,8 +116,8 @@ pub fn load_scene_with_options(
     options: &LoadOptions,
 ) -> Result<LoadedScene, SceneError> {
     let mut warnings = Warnings::new();
-    let data = load_into(path, options, &mut warnings)?;
-    Ok(LoadedScene { data, warnings: warnings.into_messages() })
+    let (data, files) = load_into(path, options, &mut warnings)?;
+    Ok(LoadedScene { data, warnings: warnings.into_messages(), files })
 }
 
 /// The scene file a path names: `dir/scene.toml` for a folder, the path itself for a `.toml`.
@@ -131,17 +140,8 @@ pub fn scene_file_path(path: &Path) -> Result<PathBuf, SceneError> {
 /// devices and directories are refused before anything opens them). `what` names the file's
 /// role in messages.
 pub(crate) fn read_regular_file(path: &Path, cap: u64, what: &str) -> Result<Vec<u8>, SceneError> {
-    let meta =
-        fs::metadata(path).map_err(|e| SceneError::io(path, format!("cannot read {what}: {e}")))?;
-    if meta.is_dir() {
-        return Err(SceneError::io(path, format!("cannot read {what}: it is a directory")));
-    }
-    if !meta.is_file() {
-        return Err(SceneError::io(
-            path,
-            format!("cannot read {what}: not a regular file (a FIFO, socket or device?)"),
-        ));
-    }
+    let meta = crate::files::regular_file(path)
+        .map_err(|e| SceneError::io(path, format!("cannot read {what}: {e}")))?;
     if meta.len() > cap {
         return Err(SceneError::io(
             path,
@@ -227,17 +227,38 @@ pub(crate) fn make_glossy(
     }
 }
 
+/// For toml's "invalid table header / duplicate key `K` in table `T`" at byte `at` of
+/// `text`: a message naming the table and the line where it was first defined.
+fn duplicate_table(text: &str, at: usize, message: &str) -> Option<String> {
+    if !message.starts_with("invalid table header") || !message.contains("duplicate key") {
+        return None;
+    }
+    let line_start = text[..at.min(text.len())].rfind('\n').map_or(0, |i| i + 1);
+    let header = text[line_start..].lines().next()?.trim();
+    let header = header.split('#').next().unwrap_or(header).trim();
+    let name = header.trim_start_matches('[').trim_end_matches(']').trim();
+    let normalised = |h: &str| h.split('#').next().unwrap_or(h).replace(' ', "");
+    let first = text[..line_start]
+        .lines()
+        .position(|l| normalised(l.trim()) == normalised(header))
+        .map_or(String::new(), |i| format!(" (first on line {})", i + 1));
+    Some(format!(
+        "table [{name}] is defined twice{first}: each table may appear only once (merge the two)"
+    ))
+}
+
 /// `name` of serde's "missing field `name`" message.
 fn missing_field(message: &str) -> Option<&str> {
     let rest = message.strip_prefix("missing field `")?;
     rest.split('`').next()
 }
 
+/// The scene and every file read for it.
 fn load_into(
     path: &Path,
     options: &LoadOptions,
     warnings: &mut Warnings,
-) -> Result<SceneData, SceneError> {
+) -> Result<(SceneData, Vec<PathBuf>), SceneError> {
     let toml_path = scene_file_path(path)?;
     let bytes = read_regular_file(&toml_path, MAX_TOML_BYTES, "scene file")?;
     let bytes = bytes.strip_prefix(&[0xEF, 0xBB, 0xBF][..]).unwrap_or(&bytes);
@@ -251,6 +272,10 @@ fn load_into(
                 let at = line.map(|l| format!(" on line {l}")).unwrap_or_default();
                 message.push_str(&format!(" (is `{key}`{at} a misspelling of `{missing}`?)"));
             }
+        }
+        if let Some(better) = e.span().and_then(|span| duplicate_table(text, span.start, &message))
+        {
+            message = better;
         }
         match e.span() {
             Some(span) => {
@@ -277,8 +302,10 @@ fn load_into(
         meshes: Vec::new(),
         spheres: Vec::new(),
         lights: Vec::new(),
+        files: vec![toml_path.clone()],
     };
-    builder.build(name, file)
+    let data = builder.build(name, file)?;
+    Ok((data, builder.files))
 }
 
 /// The folder's name for `…/NAME/scene.toml`, else the file stem.
@@ -313,6 +340,8 @@ struct Builder<'a> {
     meshes: Vec<Mesh>,
     spheres: Vec<Sphere>,
     lights: Vec<LightData>,
+    /// Every file read, the scene file first ([`LoadedScene::files`]).
+    files: Vec<PathBuf>,
 }
 
 impl Builder<'_> {
@@ -517,6 +546,13 @@ impl Builder<'_> {
             LightData::Environment { radiance } => emits(*radiance),
         }) || self.meshes.iter().any(|m| emits(m.emission))
             || self.spheres.iter().any(|s| emits(s.emission));
+        if self.meshes.is_empty() && self.spheres.is_empty() {
+            self.warnings.warn(format!(
+                "{}: the scene has no geometry (no mesh, shape or generated mesh with a face): \
+                 nothing for rays to hit",
+                self.toml_path.display()
+            ));
+        }
         if !has_light {
             return Err(SceneError::invalid(
                 self.toml_path,
@@ -569,6 +605,9 @@ impl Builder<'_> {
             overrides.insert(mtl_name.as_str(), id);
         }
 
+        if desc.file.trim().is_empty() {
+            return Err(self.err(&format!("{key}.file"), "is empty: name an OBJ file"));
+        }
         let obj_path = self.base_dir.join(&desc.file);
         let toml_name = self.toml_path.file_name().unwrap_or_default().to_string_lossy();
         let options = ObjOptions {
@@ -576,6 +615,7 @@ impl Builder<'_> {
             referenced_by: format!("{key}.file in {toml_name}"),
         };
         let data = obj::load_obj(&obj_path, &options, self.warnings)?;
+        self.files.extend(data.files.iter().cloned());
 
         for mtl_name in overrides.keys() {
             if !data.materials.iter().any(|m| m.name == *mtl_name) {
@@ -654,6 +694,30 @@ impl Builder<'_> {
             if normals.iter().any(|n| *n == Vec3::ZERO || !n.is_finite()) {
                 local.normals = None;
             }
+        }
+        // Zero-area triangles (repeated or collinear corners, e.g. the fan of a degenerate
+        // polygon) can never be hit and would be lights of zero area: dropped, counted.
+        let all = local.triangles.len();
+        let positions = &local.positions;
+        local.triangles.retain(|t| {
+            let [a, b, c] = t.map(|i| positions[i as usize]);
+            (b - a).cross(c - a).length_squared() > 0.0
+        });
+        let dropped = all - local.triangles.len();
+        let at = format!("{}: {key} '{name}'", self.toml_path.display());
+        if local.triangles.is_empty() && all > 0 {
+            let light = if emission.max_element() > 0.0 {
+                "; it emits light, but a light without area has no power"
+            } else {
+                ""
+            };
+            self.warnings
+                .warn(format!("{at}: no faces kept: all {all} triangles have zero area{light}"));
+            return Ok(());
+        }
+        if dropped > 0 {
+            self.warnings
+                .warn(format!("{at}: {dropped} of {all} triangles have zero area; dropped"));
         }
         self.meshes.push(Mesh {
             name,

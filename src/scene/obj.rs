@@ -29,6 +29,8 @@ use std::path::{Path, PathBuf};
 pub const MAX_OBJ_BYTES: u64 = 2 << 30;
 /// Largest MTL file read.
 pub const MAX_MTL_BYTES: u64 = 64 << 20;
+/// Most corners of one OBJ face (it becomes corners − 2 fan triangles).
+pub const MAX_FACE_CORNERS: usize = 1 << 16;
 
 /// The triangles of one OBJ object/group with one material.
 #[derive(Debug, Clone, PartialEq)]
@@ -61,6 +63,8 @@ pub struct MtlMaterial {
 pub struct ObjData {
     pub groups: Vec<ObjGroup>,
     pub materials: Vec<MtlMaterial>,
+    /// Every file read: the OBJ, then its MTL files.
+    pub files: Vec<PathBuf>,
 }
 
 /// How [`load_obj`] treats the file's materials.
@@ -85,19 +89,25 @@ pub fn load_obj(
         format!("OBJ file ({})", options.referenced_by)
     };
     let bytes = read_regular_file(path, MAX_OBJ_BYTES, &what)?;
+    check_text(&bytes, path, &what)?;
     let text = decode_text(bytes, path, warnings);
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let prescan = prescan_obj(&text, path, &dir, warnings)?;
     drop(text);
 
-    let state =
-        RefCell::new(MtlState { calls: Vec::new(), error: None, warnings: Warnings::new() });
+    let state = RefCell::new(MtlState {
+        calls: Vec::new(),
+        error: None,
+        warnings: Warnings::new(),
+        files: vec![path.to_path_buf()],
+    });
     let loader = |mtl: &Path| -> tobj::MTLLoadResult {
         let mut guard = state.borrow_mut();
         let st = &mut *guard;
         let index = st.calls.len();
         let line = prescan.mtllibs.get(index).map_or(0, |m| m.0);
         let full = dir.join(mtl);
+        st.files.push(full.clone());
         match load_mtl(&full, path, line, &mut st.warnings) {
             Ok((for_tobj, converted)) => {
                 st.calls.push(converted);
@@ -123,7 +133,7 @@ pub fn load_obj(
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         tobj::load_obj_buf(&mut prescan.text.as_bytes(), &load_options, loader)
     }));
-    let MtlState { calls, error, warnings: mtl_warnings } = state.into_inner();
+    let MtlState { calls, error, warnings: mtl_warnings, files } = state.into_inner();
     for w in mtl_warnings.into_messages() {
         warnings.warn(w);
     }
@@ -154,7 +164,7 @@ pub fn load_obj(
     if groups.is_empty() {
         warnings.warn(format!("{}: no faces; nothing loaded from it", path.display()));
     }
-    Ok(ObjData { groups, materials })
+    Ok(ObjData { groups, materials, files })
 }
 
 struct MtlState {
@@ -163,6 +173,25 @@ struct MtlState {
     calls: Vec<Vec<MtlMaterial>>,
     error: Option<SceneError>,
     warnings: Warnings,
+    /// The files read so far (see [`ObjData::files`]).
+    files: Vec<PathBuf>,
+}
+
+/// How far [`check_text`] looks for NUL bytes.
+const TEXT_PROBE_BYTES: usize = 1024;
+
+/// Refuses a file that is not text: a NUL byte in its first KiB (binary data, a compressed
+/// or a UTF-16 file) would otherwise give one garbage warning per line.
+fn check_text(bytes: &[u8], path: &Path, what: &str) -> Result<(), SceneError> {
+    match bytes.iter().take(TEXT_PROBE_BYTES).position(|&b| b == 0) {
+        Some(at) => Err(SceneError::invalid(
+            path,
+            format!(
+                "not a text file ({what}): a NUL byte at offset {at}; binary data, a compressed                  or a UTF-16 file?"
+            ),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// UTF-8 text without a byte-order mark; invalid bytes become U+FFFD (with a warning).
@@ -284,6 +313,16 @@ fn prescan_obj(
             "f" => {
                 let mut vertices = Vec::new();
                 for word in args_of(rest) {
+                    if vertices.len() == MAX_FACE_CORNERS {
+                        let corners = args_of(rest).count();
+                        return Err(perr(
+                            line,
+                            format!(
+                                "face with {corners} corners: more than the limit of \
+                                 {MAX_FACE_CORNERS} (split it into smaller faces)"
+                            ),
+                        ));
+                    }
                     vertices.push(parse_face_vertex(word, [nv, nvt, nvn], path, line)?);
                 }
                 if vertices.len() < 3 {
@@ -432,6 +471,7 @@ fn load_mtl(
 ) -> Result<(tobj::MTLLoadResult, Vec<MtlMaterial>), SceneError> {
     let what = format!("MTL file (mtllib at {}:{obj_line})", obj.display());
     let bytes = read_regular_file(path, MAX_MTL_BYTES, &what)?;
+    check_text(&bytes, path, &what)?;
     let text = decode_text(bytes, path, warnings);
     let (normalised, names) = normalise_mtl(&text, path, warnings)?;
     let (materials, map) = tobj::load_mtl_buf(&mut normalised.as_bytes())
@@ -440,22 +480,33 @@ fn load_mtl(
         .iter()
         .enumerate()
         .map(|(i, m)| {
-            let line = names.get(i).filter(|(n, _)| *n == m.name).map_or(0, |(_, l)| *l);
-            convert_mtl(m, path, line, warnings)
+            let lines = names.get(i).filter(|l| l.name == m.name);
+            let line = lines.map_or(0, |l| l.newmtl);
+            let ni_line = lines.and_then(|l| l.ni).unwrap_or(line);
+            convert_mtl(m, path, (line, ni_line), warnings)
         })
         .collect::<Result<Vec<_>, _>>()?;
     Ok((Ok((materials, map)), converted))
 }
 
+/// Where an MTL material's statements are, for messages.
+struct MtlLines {
+    name: String,
+    /// Line of its `newmtl`.
+    newmtl: usize,
+    /// Line of its (last) `Ni`.
+    ni: Option<usize>,
+}
+
 /// MTL text tobj can read safely: only supported statements, colours with three numbers.
-/// Returns it and the `(name, line)` of each `newmtl`.
+/// Returns it and the lines of each material, in `newmtl` order.
 fn normalise_mtl(
     text: &str,
     path: &Path,
     warnings: &mut Warnings,
-) -> Result<(String, Vec<(String, usize)>), SceneError> {
+) -> Result<(String, Vec<MtlLines>), SceneError> {
     let mut out = String::with_capacity(text.len());
-    let mut names: Vec<(String, usize)> = Vec::new();
+    let mut names: Vec<MtlLines> = Vec::new();
     let mut seen = HashSet::new();
     let file = path.display();
     let perr = |line: usize, message: String| SceneError::parse(path, line, message);
@@ -494,7 +545,7 @@ fn normalise_mtl(
                 ));
             }
             let _ = writeln!(out, "newmtl {rest}");
-            names.push((rest.to_string(), line));
+            names.push(MtlLines { name: rest.to_string(), newmtl: line, ni: None });
             continue;
         }
         if names.is_empty() {
@@ -552,6 +603,12 @@ fn normalise_mtl(
             }
             "Ni" => {
                 let x = number(args.next(), "Ni", line)?;
+                if x < 0.0 {
+                    return Err(perr(line, format!("Ni: negative index of refraction {x}")));
+                }
+                if let Some(last) = names.last_mut() {
+                    last.ni = Some(line);
+                }
                 let _ = writeln!(out, "Ni {x:?}");
             }
             "d" | "Tr" => {
@@ -589,10 +646,11 @@ fn normalise_mtl(
 /// `illum 3` → mirror (`Ks`, default 1); `illum 4/6/7` with `Ni` → dielectric (`ior = Ni`);
 /// `Ks > 0` with `Ns` → glossy (Phong exponent `Ns`, diffuse `Kd`); otherwise diffuse `Kd`
 /// (default 0.8). `Ke` becomes the emission of the faces using it.
+/// `lines`: of its `newmtl` and of its `Ni` (the `newmtl` line if it has none).
 fn convert_mtl(
     m: &tobj::Material,
     file: &Path,
-    line: usize,
+    (line, ni_line): (usize, usize),
     warnings: &mut Warnings,
 ) -> Result<MtlMaterial, SceneError> {
     let kd = m.diffuse.map_or(Vec3::splat(0.8), Vec3::from);
@@ -608,10 +666,15 @@ fn convert_mtl(
         }
         (Some(illum @ (4 | 6 | 7)), Some(ni)) => {
             if ni <= 0.0 {
-                return Err(err(format!(
-                    "Ni (index of refraction) must be > 0 for a dielectric (illum {illum}), got \
-                     {ni}"
-                )));
+                return Err(SceneError::parse(
+                    file,
+                    ni_line,
+                    format!(
+                        "material '{}': Ni (index of refraction) must be > 0 for a dielectric \
+                         (illum {illum}), got {ni}",
+                        m.name
+                    ),
+                ));
             }
             Material::Dielectric { ior: ni, tint: Vec3::ONE }
         }
