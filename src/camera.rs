@@ -46,6 +46,19 @@ impl Camera {
         }
     }
 
+    /// The world-to-camera matrix, row-major: camera space has +x right, +y up and +z along
+    /// the view direction (pbrt's convention), the camera at its origin.
+    #[rustfmt::skip]
+    pub fn world_to_camera(&self) -> [f32; 16] {
+        let (r, u, f, p) = (self.right, self.up, self.forward, self.position);
+        [
+            r.x, r.y, r.z, -r.dot(p),
+            u.x, u.y, u.z, -u.dot(p),
+            f.x, f.y, f.z, -f.dot(p),
+            0.0, 0.0, 0.0, 1.0,
+        ]
+    }
+
     pub fn pixel_count(&self) -> usize {
         self.width as usize * self.height as usize
     }

@@ -424,6 +424,7 @@ fn run_scene(
             spp: u64::from(result.iterations),
             seed: config.seed,
             seconds: result.seconds,
+            ..ImageMetadata::default()
         };
         let out = |file: &str| config.out.join(file);
         let io = |e: image_io::ImageError| e.to_string();

@@ -39,6 +39,33 @@ impl RenderIdentity {
         })
     }
 
+    /// How an image with this identity was made, for its EXR header and statistics: the ovcm
+    /// and Embree versions, the scene hash, the date (UTC, RFC 3339) and every setting that
+    /// changes the image as `settings.NAME` (JSON values, strings unquoted).
+    pub fn provenance(&self, embree_version: i64) -> Vec<(String, String)> {
+        let embree = format!(
+            "{}.{}.{}",
+            embree_version / 10000,
+            embree_version / 100 % 100,
+            embree_version % 100
+        );
+        let date = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
+        let mut out = vec![
+            ("version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
+            ("embree".to_owned(), embree),
+            ("scene_hash".to_owned(), self.scene_hash.clone()),
+            ("date".to_owned(), date),
+        ];
+        for (key, value) in &self.settings {
+            let value = match value {
+                Value::String(s) => s.clone(),
+                other => other.to_string(),
+            };
+            out.push((format!("settings.{key}"), value));
+        }
+        out
+    }
+
     /// The settings as compact JSON text (what files store).
     pub fn settings_json(&self) -> String {
         Value::Object(self.settings.clone()).to_string()

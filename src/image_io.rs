@@ -43,6 +43,10 @@ pub mod attr {
     pub const SETTINGS: &str = "ovcm.settings";
     /// Of an EXR with sum layers: estimates dropped as non-finite (decimal text).
     pub const NONFINITE: &str = "ovcm.nonfinite";
+    /// The attributes above that are not provenance (the scene hash is both: a slice's
+    /// identity and a plain image's record).
+    pub(super) const CORE: [&str; 8] =
+        [SCENE, ALGORITHM, SPP, SEED, SECONDS, ITERATIONS, SETTINGS, NONFINITE];
 }
 
 /// Channel names of the sum layers of a render slice (see [`write_exr_with_sums`]).
@@ -86,13 +90,20 @@ impl Image {
 }
 
 /// How an image was rendered; stored in EXR headers.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ImageMetadata {
     pub scene: String,
     pub algorithm: String,
     pub spp: u64,
     pub seed: u64,
     pub seconds: f64,
+    /// Everything else that made the image, as further `ovcm.KEY` text attributes: the ovcm
+    /// and Embree versions, the scene hash, the date, every setting that changes the image
+    /// (`settings.NAME`, JSON values); see [`crate::identity::RenderIdentity::provenance`].
+    /// Read back sorted by key.
+    pub provenance: Vec<(String, String)>,
+    /// The camera's world-to-camera matrix, row-major (pbrt-v4's `worldToCamera` attribute).
+    pub world_to_camera: Option<[f32; 16]>,
 }
 
 /// What an EXR with sum layers records besides [`ImageMetadata`]: which iterations of which
@@ -424,6 +435,10 @@ fn layer_attributes(meta: &ImageMetadata) -> exr::prelude::LayerAttributes {
     other.insert(text(attr::SPP), AttributeValue::Text(text(&meta.spp.to_string())));
     other.insert(text(attr::SEED), AttributeValue::Text(text(&meta.seed.to_string())));
     other.insert(text(attr::SECONDS), AttributeValue::F64(meta.seconds));
+    for (key, value) in &meta.provenance {
+        other.insert(text(&format!("ovcm.{key}")), AttributeValue::Text(text(value)));
+    }
+    attributes.world_to_camera = meta.world_to_camera;
     attributes
 }
 
@@ -560,13 +575,13 @@ pub fn read_exr_with_sums(path: impl AsRef<Path>) -> Result<SumImage, ImageError
         }
         sums.push(values);
     }
-    let metadata = metadata_from(path, &layer.attributes.other)?.ok_or_else(|| {
-        ImageError::InvalidMetadata {
+    let metadata = metadata_from(path, &layer.attributes.other)?;
+    let metadata =
+        with_camera(metadata, &layer.attributes).ok_or_else(|| ImageError::InvalidMetadata {
             path: path.to_path_buf(),
             attribute: attr::SPP.to_owned(),
             problem: "missing: the file has sum layers but no ovcm.* attributes".to_owned(),
-        }
-    })?;
+        })?;
     let other = &layer.attributes.other;
     let attribute_text = |name: &str| match other.get(&text(name)) {
         Some(AttributeValue::Text(t)) => Ok(string(t)),
@@ -700,7 +715,15 @@ pub fn read_exr(path: impl AsRef<Path>) -> Result<(Image, Option<ImageMetadata>)
         pixels: layer.channel_data.pixels.1,
     };
     let metadata = metadata_from(path, &layer.attributes.other)?;
-    Ok((image, metadata))
+    Ok((image, with_camera(metadata, &layer.attributes)))
+}
+
+/// `metadata` with the layer's `worldToCamera` (the exr crate keeps it as a typed attribute).
+fn with_camera(
+    metadata: Option<ImageMetadata>,
+    attributes: &exr::prelude::LayerAttributes,
+) -> Option<ImageMetadata> {
+    metadata.map(|m| ImageMetadata { world_to_camera: attributes.world_to_camera, ..m })
 }
 
 fn metadata_from(
@@ -745,12 +768,28 @@ fn metadata_from(
             .map_err(|e| bad(names[i], format!("{:?} is not a number: {e}", string(t)))),
         v => Err(bad(names[i], format!("expected a number, found {v:?}"))),
     };
+    let mut provenance: Vec<(String, String)> = other
+        .iter()
+        .filter_map(|(key, value)| {
+            let key = string(key);
+            let name = key.strip_prefix("ovcm.")?;
+            match value {
+                AttributeValue::Text(t) if !attr::CORE.contains(&key.as_str()) => {
+                    Some((name.to_owned(), string(t)))
+                }
+                _ => None,
+            }
+        })
+        .collect();
+    provenance.sort();
     Ok(Some(ImageMetadata {
         scene: as_text(0)?,
         algorithm: as_text(1)?,
         spp: as_u64(2)?,
         seed: as_u64(3)?,
         seconds: as_f64(4)?,
+        provenance,
+        world_to_camera: None, // a typed attribute of the layer: see `with_camera`
     }))
 }
 
@@ -843,6 +882,13 @@ mod tests {
             spp: 1 << 40,
             seed: u64::MAX - 7, // not representable in f64: must survive as text
             seconds: 12.345_678_9,
+            // Sorted by key, as they are read back.
+            provenance: vec![
+                ("embree".to_owned(), "3.13.5".to_owned()),
+                ("settings.radius".to_owned(), "0.003".to_owned()),
+                ("version".to_owned(), "0.1.0".to_owned()),
+            ],
+            world_to_camera: Some(std::array::from_fn(|i| i as f32 - 7.5)),
         }
     }
 
@@ -1084,7 +1130,12 @@ mod tests {
         write_exr_with_sums(&path, &image, &meta, &film, &slice).unwrap();
 
         let back = read_exr_with_sums(&path).unwrap();
-        assert_eq!(back.metadata, meta);
+        // The slice's scene hash is also the image's record of its scene.
+        let mut provenance = meta.provenance.clone();
+        provenance.push(("scene_hash".to_owned(), slice.scene_hash.clone()));
+        provenance.sort();
+        let recorded = ImageMetadata { provenance, ..meta.clone() };
+        assert_eq!(back.metadata, recorded);
         assert_eq!(back.slice, slice);
         assert_eq!(back.film.sample_counts(), film.sample_counts());
         assert_eq!(back.film.iterations(), 4);
@@ -1102,7 +1153,7 @@ mod tests {
         // Plain readers see the image.
         let (plain, m) = read_exr(&path).unwrap();
         assert_eq!(bits(&plain), bits(&image));
-        assert_eq!(m, Some(meta.clone()));
+        assert_eq!(m, Some(recorded));
 
         // An EXR without sums is refused by name; a film of the wrong size too.
         let no_sums = dir.path().join("plain.exr");

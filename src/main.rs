@@ -517,12 +517,15 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     let interrupted = result.interrupted || STOP.load(Ordering::SeqCst) && result.iterations == 0;
 
     let image = Image { width, height, pixels: result.film.mean() };
+    let provenance = identity.provenance(device.version());
     let metadata = ImageMetadata {
         scene: scene.name.clone(),
         algorithm: args.algo.to_string(),
         spp: result.iterations as u64,
         seed: args.run.seed,
         seconds: result.seconds,
+        provenance: provenance.clone(),
+        world_to_camera: Some(scene.camera(width, height).world_to_camera()),
     };
     let iterations =
         IterationRanges::single(u64::from(first_iteration), u64::from(result.iterations));
@@ -602,6 +605,7 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
             "memory_estimate_bytes": needed.total(),
             "scene_hash": identity.scene_hash,
             "checkpoint": write_checkpoint.then(|| checkpoint_path.display().to_string()),
+            "provenance": provenance.iter().cloned().collect::<std::collections::BTreeMap<_, _>>(),
         });
         let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
         write_atomically(path, text.as_bytes())?;

@@ -210,6 +210,9 @@ pub fn merge(parts: Vec<(PathBuf, SumImage)>) -> Result<Merged, String> {
         spp: iterations.count(),
         seed: first.metadata.seed,
         seconds,
+        // The slices share their identity (checked above): the first one's record stands.
+        provenance: first.metadata.provenance.clone(),
+        world_to_camera: first.metadata.world_to_camera,
     };
     let slice = SliceMetadata {
         iterations: iterations.to_string(),

@@ -85,6 +85,42 @@ fn renders_a_small_image_and_its_statistics() {
 }
 
 #[test]
+fn the_exr_and_the_statistics_say_how_the_image_was_made() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["render", "--algo", "vcm", "--spp", "1", "--width", "8", "--height", "8"];
+    let more = ["--radius", "0.004", "--max-depth", "5", "-o", "a.exr", "--stats-json", "s.json"];
+    let o = ovcm(&[&args[..], &more[..], &["--quiet"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (_, meta) = ovcm::image_io::read_exr(dir.path().join("a.exr")).unwrap();
+    let meta = meta.expect("metadata");
+    let get = |key: &str| {
+        meta.provenance
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.clone())
+            .unwrap_or_else(|| panic!("no ovcm.{key} in {:?}", meta.provenance))
+    };
+    assert_eq!(get("version"), env!("CARGO_PKG_VERSION"));
+    assert!(get("embree").starts_with(['3', '4']), "{}", get("embree"));
+    assert_eq!(get("scene_hash").len(), 64);
+    assert!(get("date").starts_with("20") && get("date").ends_with('Z'), "{}", get("date"));
+    assert_eq!(get("settings.max_depth"), "5");
+    assert_eq!(get("settings.radius"), "0.004");
+    for key in ["radius_alpha", "ovcm_c", "ovcm_epsilon", "light_paths", "seed", "algorithm"] {
+        get(&format!("settings.{key}"));
+    }
+    assert_eq!((meta.algorithm.as_str(), meta.spp), ("vcm", 1));
+    // The default camera looks along +z from z = −0.8: camera z is world z, shifted.
+    let m = meta.world_to_camera.expect("worldToCamera");
+    assert!((m[10] - 1.0).abs() < 1e-6 && (m[11] - 0.8).abs() < 1e-6, "{m:?}");
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap()).unwrap();
+    for (key, value) in &meta.provenance {
+        assert_eq!(stats["provenance"][key].as_str(), Some(value.as_str()), "{key}");
+    }
+}
+
+#[test]
 fn malformed_toml_names_the_file_and_line() {
     let dir = tempfile::tempdir().unwrap();
     let scene = write_scene(dir.path(), "[[shape]\ntype = \"sphere\"\n");
@@ -160,6 +196,45 @@ fn scenes_lists_the_bundled_default() {
     let o = ovcm(&["scenes"], dir.path());
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).contains("cornell-box"));
+}
+
+#[test]
+fn bundled_scenes_are_found_by_a_copied_binary_and_through_ovcm_scenes() {
+    let dir = tempfile::tempdir().unwrap();
+    let copy_scene = |from: &str, to: &Path| {
+        std::fs::create_dir_all(to).unwrap();
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(from);
+        for entry in std::fs::read_dir(src).unwrap() {
+            let entry = entry.unwrap();
+            std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+        }
+    };
+    // A binary copied elsewhere finds the scenes/ folder beside it.
+    let bin = dir.path().join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    std::fs::copy(env!("CARGO_BIN_EXE_ovcm"), bin.join("ovcm")).unwrap();
+    copy_scene("cornell-box", &bin.join("scenes/cornell-box"));
+    copy_scene("cornell-box", &bin.join("scenes/beside-the-binary"));
+    let listed = |o: Output| {
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let run = |envs: &[(&str, &Path)]| {
+        let mut command = Command::new(bin.join("ovcm"));
+        command.arg("scenes").current_dir(dir.path()).env_remove("OVCM_SCENES");
+        for (k, v) in envs {
+            command.env(k, v);
+        }
+        command.output().unwrap()
+    };
+    let beside = listed(run(&[]));
+    assert!(beside.contains("beside-the-binary"), "{beside}");
+    // OVCM_SCENES names another folder, which wins.
+    let elsewhere = dir.path().join("elsewhere");
+    copy_scene("glossy", &elsewhere.join("from-the-variable"));
+    let from_env = listed(run(&[("OVCM_SCENES", &elsewhere)]));
+    assert!(from_env.contains("from-the-variable"), "{from_env}");
+    assert!(!from_env.contains("beside-the-binary"), "{from_env}");
 }
 
 #[test]

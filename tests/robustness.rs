@@ -758,6 +758,7 @@ fn artefacts() -> &'static (PathBuf, Vec<u8>, Vec<u8>) {
             spp: 3,
             seed: 1,
             seconds: 1.0,
+            ..ImageMetadata::default()
         };
         let slice = SliceMetadata {
             iterations: "4..7".into(),

@@ -8,9 +8,22 @@ use std::path::{Path, PathBuf};
 /// The scene used when none is given.
 pub const DEFAULT_SCENE: &str = "cornell-box";
 
-/// `<crate>/scenes`.
+/// The environment variable that names the bundled scenes' folder.
+pub const SCENES_ENV: &str = "OVCM_SCENES";
+
+/// Where the bundled scenes are: `$OVCM_SCENES` if set; else `scenes/` beside the running
+/// binary, or `share/ovcm/scenes` above it (an installed or copied binary); else the source
+/// tree's `scenes/` that the binary was built from.
 pub fn bundled_scenes_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes")
+    if let Some(dir) = std::env::var_os(SCENES_ENV).filter(|d| !d.is_empty()) {
+        return PathBuf::from(dir);
+    }
+    let beside_binary = std::env::current_exe().ok().and_then(|exe| {
+        let bin = exe.parent()?.to_path_buf();
+        let candidates = [bin.join("scenes"), bin.parent()?.join("share/ovcm/scenes")];
+        candidates.into_iter().find(|dir| dir.join(DEFAULT_SCENE).join("scene.toml").is_file())
+    });
+    beside_binary.unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes"))
 }
 
 /// `(name, description)` of every bundled scene (a folder of `scenes/` with a `scene.toml`),
