@@ -161,14 +161,55 @@ impl fmt::Write for HashWriter<'_> {
 }
 
 /// BLAKE3 (hex) of the scene file's bytes and of the scene they resolve to (geometry from the
-/// OBJ files, materials from the MTL files, …, in their `Debug` form, which prints floats
-/// exactly). A change to any file the scene reads changes it; where the scene lives does not.
+/// OBJ files, materials from the MTL files, …). A change to any file the scene reads changes
+/// it; where the scene lives does not. The meshes' arrays are hashed as their bytes: their
+/// `Debug` text (exact, but a float formatted at a time) took seconds on a million triangles;
+/// everything else — camera, materials, spheres, lights, the meshes' names — is small and
+/// hashed in its `Debug` form, which prints floats exactly.
 pub fn scene_hash(scene_file_bytes: &[u8], data: &SceneData) -> String {
     let mut hasher = blake3::Hasher::new();
-    hasher.update(b"ovcm scene v1\0");
+    hasher.update(b"ovcm scene v2\0");
     hasher.update(&(scene_file_bytes.len() as u64).to_le_bytes());
     hasher.update(scene_file_bytes);
-    write!(HashWriter(&mut hasher), "{data:?}").expect("hashing cannot fail");
+    let SceneData {
+        name,
+        description,
+        camera,
+        test_resolution,
+        materials,
+        material_names,
+        meshes,
+        spheres,
+        lights,
+        max_depth,
+    } = data;
+    write!(
+        HashWriter(&mut hasher),
+        "{name:?} {description:?} {camera:?} {test_resolution:?} {materials:?} \
+         {material_names:?} {spheres:?} {lights:?} {max_depth}"
+    )
+    .expect("hashing cannot fail");
+    for mesh in meshes {
+        write!(
+            HashWriter(&mut hasher),
+            "mesh {:?} material {} emission {:?} normals {}",
+            mesh.name,
+            mesh.material,
+            mesh.emission,
+            mesh.normals.is_some()
+        )
+        .expect("hashing cannot fail");
+        let points = |points: &[glam::Vec3]| -> Vec<u8> {
+            points.iter().flat_map(|p| p.to_array()).flat_map(f32::to_le_bytes).collect()
+        };
+        let normals = mesh.normals.as_deref().unwrap_or(&[]);
+        let triangles: Vec<u8> =
+            mesh.triangles.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
+        for bytes in [points(&mesh.positions), points(normals), triangles] {
+            hasher.update(&(bytes.len() as u64).to_le_bytes());
+            hasher.update(&bytes);
+        }
+    }
     hasher.finalize().to_hex().to_string()
 }
 
