@@ -65,8 +65,9 @@ impl fmt::Display for MemoryEstimate {
 /// Whether an algorithm keeps light sub-path vertices, and whether it builds a photon map.
 fn light_vertex_use(algorithm: Algorithm) -> (bool, bool) {
     match algorithm.engine_mode() {
-        None => (false, false),
-        Some(mode) => (true, mode.merges()),
+        // Light tracing splats each light sub-path as it is traced and keeps none.
+        Some(mode) if !mode.light_traces_only() => (true, mode.merges()),
+        _ => (false, false),
     }
 }
 
@@ -268,6 +269,9 @@ mod tests {
         let v = estimate(&vcm, 0, false);
         let vertices = v.parts.iter().find(|(n, _)| *n == "light vertices").unwrap().1;
         assert_eq!(vertices, 1_000_000 * 10 * size_of::<LightVertex>() as u64 * 4);
+        // Light tracing splats its sub-paths as it traces them and keeps no vertices.
+        let lt = RenderSettings { algorithm: Algorithm::Lt, ..vcm.clone() };
+        assert!(!estimate(&lt, 0, false).parts.iter().any(|(n, _)| *n == "light vertices"));
         vcm.light_paths = Some(1000);
         assert!(estimate(&vcm, 0, false).total() < v.total() / 10);
         assert!(estimate(&pt, 0, true).total() > e.total());

@@ -274,6 +274,11 @@ impl Integrator for Vcm {
                         Sampler::new(seed, iteration as u64, Stream::Light, index as u64);
                     let start = chunk.vertices.len() as u32;
                     let mut info = pass.trace_light_path(&mut sampler, index as u32, &mut chunk);
+                    if self.light_trace_only {
+                        // Light tracing has splatted the path: nothing connects to or merges
+                        // with its vertices later, so they are not kept.
+                        chunk.vertices.truncate(start as usize);
+                    }
                     info.start = start;
                     info.end = chunk.vertices.len() as u32;
                     chunk.paths.push(info);
