@@ -228,13 +228,29 @@ fn plan(config: &Config, arg: &str) -> Result<Planned, String> {
     let mut reference_note = None;
     let reference = match reference {
         Some((p, r)) if (r.width, r.height) != (width, height) => {
-            reference_note = Some(format!(
-                "no relMSE: the reference {} is {}x{}, the renders {width}x{height}",
-                p.display(),
-                r.width,
-                r.height
-            ));
-            None
+            // A reference at a multiple of the renders' resolution is averaged down to it: the
+            // mean over each block is what a render at the lower resolution estimates.
+            let factor = r.width / width;
+            let divides = factor >= 1 && r.width == factor * width && r.height == factor * height;
+            if divides {
+                reference_note = Some(format!(
+                    "relMSE against the reference {} ({}x{}) box-downsampled {factor}x to \
+                     {width}x{height}",
+                    p.display(),
+                    r.width,
+                    r.height
+                ));
+                Some((p, r.box_downsampled(factor)))
+            } else {
+                reference_note = Some(format!(
+                    "no relMSE: the reference {} is {}x{}, the renders {width}x{height} (not a \
+                     whole fraction of it)",
+                    p.display(),
+                    r.width,
+                    r.height
+                ));
+                None
+            }
         }
         Some(found) => Some(found),
         None => {
@@ -448,7 +464,8 @@ fn run_scene(
             not_run: None,
             iterations: Some(result.iterations),
             seconds: Some(result.seconds),
-            mean_pixel_std: Some(result.film.mean_pixel_std()),
+            // One iteration has no sample variance: no s̄ (not 0).
+            mean_pixel_std: (result.iterations >= 2).then(|| result.film.mean_pixel_std()),
             rel_mse,
             rmse: comparison.as_ref().map(|c| c.rmse),
             efficiency,

@@ -83,6 +83,27 @@ impl Image {
         self.pixels.get(y as usize * self.width as usize + x as usize).copied()
     }
 
+    /// The image averaged over `factor` × `factor` blocks (`factor` must divide both sides;
+    /// a partial block at the right or bottom edge is dropped).
+    pub fn box_downsampled(&self, factor: u32) -> Image {
+        let factor = factor.max(1);
+        let (width, height) = (self.width / factor, self.height / factor);
+        let mut pixels = Vec::with_capacity(width as usize * height as usize);
+        for y in 0..height {
+            for x in 0..width {
+                let mut sum = glam::DVec3::ZERO;
+                for j in 0..factor {
+                    for i in 0..factor {
+                        let p = self.get(x * factor + i, y * factor + j).unwrap_or(Rgb::ZERO);
+                        sum += p.as_dvec3();
+                    }
+                }
+                pixels.push((sum / f64::from(factor * factor)).as_vec3());
+            }
+        }
+        Image { width, height, pixels }
+    }
+
     /// Whether `pixels` has exactly `width × height` entries.
     pub fn is_consistent(&self) -> bool {
         self.pixels.len() as u64 == u64::from(self.width) * u64::from(self.height)

@@ -70,8 +70,8 @@ fn budget_line(report: &Report) -> String {
 
 fn scene_line(scene: &SceneReport) -> String {
     let reference = match (&scene.reference, &scene.reference_note) {
-        (Some(r), _) => format!("relMSE against {r}"),
-        (None, Some(note)) => note.clone(),
+        (_, Some(note)) => note.clone(),
+        (Some(r), None) => format!("relMSE against {r}"),
         (None, None) => "no reference".to_owned(),
     };
     format!(

@@ -77,7 +77,10 @@ fn two_algorithms_on_cornell_box_write_reports_and_images() {
     for needle in ["## cornell-box", "| bpt | 3 |", "| vcm | 3 |", "--algos bpt,vcm", "threads"] {
         assert!(md.contains(needle), "report.md lacks {needle:?}:\n{md}");
     }
-    assert!(md.contains("16x16") && md.contains("128x128"), "says why there is no relMSE:\n{md}");
+    assert!(
+        md.contains("128x128") && md.contains("box-downsampled 8x to 16x16"),
+        "says what the relMSE is against:\n{md}"
+    );
     for algo in ["bpt", "vcm"] {
         for suffix in [".png", "-crop.png", "-sigma.png", "-sigma-crop.png"] {
             let png = out.join("cornell-box").join(format!("{algo}{suffix}"));
@@ -108,7 +111,7 @@ fn two_algorithms_on_cornell_box_write_reports_and_images() {
     assert_eq!(runs.len(), 2);
     for run in runs {
         assert_eq!(run["iterations"], 3);
-        assert!(run["rel_mse"].is_null(), "no reference at 16x16");
+        assert!(run["rel_mse"].as_f64().is_some(), "against the downsampled reference");
         let s_bar = run["mean_pixel_std"].as_f64().unwrap();
         let sigma_path = out.join(run["files"]["sigma_exr"].as_str().unwrap());
         let (sigma, _) = image_io::read_exr(sigma_path).unwrap();
@@ -369,6 +372,54 @@ fn sigint_stops_the_current_run_writes_the_reports_and_exits_130() {
     let md = std::fs::read_to_string(d.join("out/report.md")).unwrap();
     assert!(md.contains(&format!("| pt | {done} (interrupted) |")), "{md}");
     assert!(md.contains("| vcm | not run: interrupted |"), "{md}");
+}
+
+#[test]
+fn a_reference_at_a_multiple_of_the_resolution_is_box_downsampled() {
+    // cornell-box's reference is 128²: a 32² experiment is compared with its 4×4 block means,
+    // which the test recomputes from the reference; one iteration has no s̄ (not 0).
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["experiment", "cornell-box", "--algos", "pt", "--iterations", "1"];
+    let more = ["--width", "32", "--height", "32", "--out", "out", "--json", "n.json", "-q"];
+    let o = ovcm(&[&args[..], &more[..]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let numbers = json(&dir.path().join("n.json"));
+    let scene = &numbers["scenes"][0];
+    let note = scene["reference_note"].as_str().unwrap_or_default();
+    assert!(note.contains("box-downsampled 4x"), "{note}");
+    let run = &scene["runs"][0];
+    assert!(run["mean_pixel_std"].is_null(), "one iteration: no s̄, got {}", run["mean_pixel_std"]);
+    let (reference, _) = image_io::read_exr(scene["reference"].as_str().unwrap()).unwrap();
+    let (image, _) = image_io::read_exr(
+        dir.path().join("out").join(run["files"]["image_exr"].as_str().unwrap()),
+    )
+    .unwrap();
+    let mut block_means = Vec::new();
+    for y in 0..32 {
+        for x in 0..32 {
+            let mut sum = glam::DVec3::ZERO;
+            for j in 0..4 {
+                for i in 0..4 {
+                    sum += reference.get(4 * x + i, 4 * y + j).unwrap().as_dvec3();
+                }
+            }
+            block_means.push((sum / 16.0).as_vec3());
+        }
+    }
+    let small = Image { width: 32, height: 32, pixels: block_means };
+    let expected = ovcm::compare::compare(&image, &small).unwrap().rel_mse;
+    let rel_mse = run["rel_mse"].as_f64().expect("relMSE against the downsampled reference");
+    assert!((rel_mse - expected).abs() <= 1e-6 * expected, "{rel_mse} vs {expected}");
+    let md = std::fs::read_to_string(dir.path().join("out/report.md")).unwrap();
+    assert!(md.contains("| – |"), "s̄ shown as –:\n{md}");
+    // 24 is not a whole fraction of 128: no relMSE, and the report says why.
+    let more = ["--width", "24", "--height", "24", "--out", "o24", "--json", "m.json", "-q"];
+    let o = ovcm(&[&args[..], &more[..]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let numbers = json(&dir.path().join("m.json"));
+    let note = numbers["scenes"][0]["reference_note"].as_str().unwrap_or_default();
+    assert!(note.contains("no relMSE") && note.contains("not a whole fraction"), "{note}");
+    assert!(numbers["scenes"][0]["runs"][0]["rel_mse"].is_null());
 }
 
 #[test]
