@@ -225,7 +225,17 @@ fn bundled_scenes_are_found_by_a_copied_binary_and_through_ovcm_scenes() {
         for (k, v) in envs {
             command.env(k, v);
         }
-        command.output().unwrap()
+        // A test thread that forks while the copy's write handle is open (between its fork
+        // and exec) keeps the file busy for a moment: retry then, as build tools do.
+        for _ in 0..100 {
+            match command.output() {
+                Err(e) if e.kind() == std::io::ErrorKind::ExecutableFileBusy => {
+                    std::thread::sleep(std::time::Duration::from_millis(20))
+                }
+                result => return result.unwrap(),
+            }
+        }
+        panic!("the copied binary stayed busy");
     };
     let beside = listed(run(&[]));
     assert!(beside.contains("beside-the-binary"), "{beside}");

@@ -165,6 +165,20 @@ pub struct Vcm {
     base_radius: f32,
     /// VCM*'s photon counts over the iterations so far.
     density: Option<std::sync::RwLock<PhotonDensity>>,
+    /// The last iteration's buffers, emptied, for the next one: an iteration then allocates
+    /// nothing once the buffers have grown (no page faults from freeing and refilling them).
+    spare: std::sync::Mutex<Buffers>,
+}
+
+/// An iteration's buffers (their contents are the pass's; their allocations outlive it).
+#[derive(Default)]
+struct Buffers {
+    light_vertices: Vec<LightVertex>,
+    paths: Vec<LightPathInfo>,
+    chunks: Vec<LightChunk>,
+    photons: Vec<LightVertex>,
+    tree: KdTree<LightVertex>,
+    splats: Vec<Rgb>,
 }
 
 /// `x > 0`, false for NaN: densities that fail it end the path or skip the technique.
@@ -206,7 +220,17 @@ impl Vcm {
             }
             _ => None,
         };
-        Vcm { settings, techniques, light_trace_only, use_vc, use_vm, ppm, base_radius, density }
+        Vcm {
+            settings,
+            techniques,
+            light_trace_only,
+            use_vc,
+            use_vm,
+            ppm,
+            base_radius,
+            density,
+            spare: Default::default(),
+        }
     }
 
     fn constants(&self, iteration: u32, light_path_count: usize) -> IterationConstants {
@@ -235,6 +259,28 @@ struct VcmPass<'a> {
     splats: Option<Vec<Rgb>>,
     /// VCM*'s density, read-only during the camera pass.
     density: Option<std::sync::RwLockReadGuard<'a, PhotonDensity>>,
+    /// Buffers of this iteration that are not needed after `begin_iteration`, and whose
+    /// allocations go back to the engine with the others when the pass ends.
+    leftover: Buffers,
+}
+
+impl Drop for VcmPass<'_> {
+    fn drop(&mut self) {
+        let mut buffers = std::mem::take(&mut self.leftover);
+        buffers.light_vertices = std::mem::take(&mut self.light_vertices);
+        buffers.light_vertices.clear();
+        buffers.paths = std::mem::take(&mut self.paths);
+        buffers.paths.clear();
+        if let Some(tree) = self.photons.take() {
+            buffers.tree = tree;
+        }
+        if let Some(splats) = self.splats.take() {
+            buffers.splats = splats;
+        }
+        if let Ok(mut spare) = self.engine.spare.lock() {
+            *spare = buffers;
+        }
+    }
 }
 
 impl Integrator for Vcm {
@@ -252,55 +298,67 @@ impl Integrator for Vcm {
     ) -> Box<dyn IterationPass + 'a> {
         let light_path_count = self.settings.light_paths.unwrap_or(camera.pixel_count()).max(1);
         let k = self.constants(iteration, light_path_count);
+        let mut buffers =
+            self.spare.lock().map(|mut b| std::mem::take(&mut *b)).unwrap_or_default();
+        let mut chunks = std::mem::take(&mut buffers.chunks);
+        let chunk_count = light_path_count.div_ceil(LIGHT_CHUNK);
+        chunks.resize_with(chunk_count, LightChunk::default);
+        let mut light_vertices = std::mem::take(&mut buffers.light_vertices);
+        let mut paths = std::mem::take(&mut buffers.paths);
+        light_vertices.clear();
+        paths.clear();
+        paths.reserve(light_path_count);
         let mut pass = VcmPass {
             engine: self,
             scene,
             camera,
             k,
             light_vertices: Vec::new(),
-            paths: Vec::with_capacity(light_path_count),
+            paths: Vec::new(),
             photons: None,
             splats: None,
             density: None,
+            leftover: Buffers::default(),
         };
-        let chunk_count = light_path_count.div_ceil(LIGHT_CHUNK);
-        let chunks: Vec<LightChunk> = (0..chunk_count)
-            .into_par_iter()
-            .map(|c| {
-                let mut chunk = LightChunk::default();
-                let first = c * LIGHT_CHUNK;
-                for index in first..(first + LIGHT_CHUNK).min(light_path_count) {
-                    let mut sampler =
-                        Sampler::new(seed, iteration as u64, Stream::Light, index as u64);
-                    let start = chunk.vertices.len() as u32;
-                    let mut info = pass.trace_light_path(&mut sampler, index as u32, &mut chunk);
-                    if self.light_trace_only {
-                        // Light tracing has splatted the path: nothing connects to or merges
-                        // with its vertices later, so they are not kept.
-                        chunk.vertices.truncate(start as usize);
-                    }
-                    info.start = start;
-                    info.end = chunk.vertices.len() as u32;
-                    chunk.paths.push(info);
+        chunks.par_iter_mut().enumerate().for_each(|(c, chunk)| {
+            chunk.vertices.clear();
+            chunk.paths.clear();
+            chunk.splats.clear();
+            chunk.rays = RayCounts::default();
+            let first = c * LIGHT_CHUNK;
+            for index in first..(first + LIGHT_CHUNK).min(light_path_count) {
+                let mut sampler = Sampler::new(seed, iteration as u64, Stream::Light, index as u64);
+                let start = chunk.vertices.len() as u32;
+                let mut info = pass.trace_light_path(&mut sampler, index as u32, chunk);
+                if self.light_trace_only {
+                    // Light tracing has splatted the path: nothing connects to or merges
+                    // with its vertices later, so they are not kept.
+                    chunk.vertices.truncate(start as usize);
                 }
-                chunk
-            })
-            .collect();
+                info.start = start;
+                info.end = chunk.vertices.len() as u32;
+                chunk.paths.push(info);
+            }
+        });
 
         let total: usize = chunks.iter().map(|c| c.vertices.len()).sum();
-        pass.light_vertices.reserve(total);
-        let mut splat_image =
-            (self.light_trace_only || self.use_vc).then(|| vec![Rgb::ZERO; camera.pixel_count()]);
+        light_vertices.reserve(total);
+        let mut splat_image = (self.light_trace_only || self.use_vc).then(|| {
+            let mut image = std::mem::take(&mut buffers.splats);
+            image.clear();
+            image.resize(camera.pixel_count(), Rgb::ZERO);
+            image
+        });
         for chunk in &chunks {
-            let offset = pass.light_vertices.len() as u32;
-            pass.light_vertices.extend(
+            let offset = light_vertices.len() as u32;
+            light_vertices.extend(
                 chunk
                     .vertices
                     .iter()
                     .enumerate()
                     .map(|(i, v)| LightVertex { index: offset + i as u32, ..*v }),
             );
-            pass.paths.extend(chunk.paths.iter().map(|p| LightPathInfo {
+            paths.extend(chunk.paths.iter().map(|p| LightPathInfo {
                 start: p.start + offset,
                 end: p.end + offset,
                 ..*p
@@ -312,6 +370,9 @@ impl Integrator for Vcm {
                 }
             }
         }
+        pass.light_vertices = light_vertices;
+        pass.paths = paths;
+        buffers.chunks = chunks;
         pass.splats = splat_image;
         if let Some(density) = &self.density {
             // Count this iteration's photons, then give every light vertex its density.
@@ -325,11 +386,16 @@ impl Integrator for Vcm {
             pass.density = density.read().ok();
         }
         if self.use_vm {
-            let photons: Vec<LightVertex> =
-                pass.light_vertices.iter().filter(|v| v.connectable()).copied().collect();
+            let mut photons = std::mem::take(&mut buffers.photons);
+            photons.clear();
+            photons.extend(pass.light_vertices.iter().filter(|v| v.connectable()).copied());
             profile::count_items(Kind::PhotonMapBuild, photons.len() as u64);
-            pass.photons = Some(profile::time(Kind::PhotonMapBuild, || KdTree::build(photons)));
+            let mut tree = std::mem::take(&mut buffers.tree);
+            profile::time(Kind::PhotonMapBuild, || tree.build_into(&mut photons));
+            pass.photons = Some(tree);
+            buffers.photons = photons;
         }
+        pass.leftover = buffers;
         Box::new(pass)
     }
 }
