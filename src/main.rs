@@ -44,7 +44,9 @@ enum Command {
     Render(Box<RenderArgs>),
     /// Compare two EXR images (B is the reference).
     Compare {
+        /// The image to measure (EXR).
         a: PathBuf,
+        /// The reference it is measured against (EXR).
         b: PathBuf,
         /// Print JSON instead of a table.
         #[arg(long)]
@@ -85,6 +87,7 @@ struct ProfileArgs {
     /// Resolution [default: the scene's test resolution].
     #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     width: Option<u32>,
+    /// Image height (default: keeps the aspect ratio if only the width is given).
     #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     height: Option<u32>,
     #[command(flatten)]
@@ -114,6 +117,7 @@ struct ExperimentArgs {
     /// aspect ratio if only one is given].
     #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     width: Option<u32>,
+    /// Image height (default: keeps the aspect ratio if only the width is given).
     #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     height: Option<u32>,
     #[command(flatten)]
@@ -143,87 +147,102 @@ struct ExperimentArgs {
 struct RenderArgs {
     /// Scene folder, scene .toml file, or the name of a bundled scene (default: cornell-box).
     scene: Option<String>,
-    #[arg(long, value_enum, default_value_t = Algorithm::Pt)]
+    /// The light transport algorithm.
+    #[arg(help_heading = "Algorithm and budget", long, value_enum, default_value_t = Algorithm::Pt)]
     algo: Algorithm,
     /// Samples (iterations) per pixel [default: 16]; of a slice, its iterations.
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, visible_alias = "iterations", conflicts_with = "time")]
+    #[arg(help_heading = "Algorithm and budget", long, allow_negative_numbers = true, value_parser = whole::<u32>, visible_alias = "iterations", conflicts_with = "time")]
     spp: Option<u32>,
     /// Render the slice of iterations K..K+N of a longer render (N: --iterations); the EXR
     /// gets the sum layers that `ovcm merge` combines.
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, value_name = "K")]
+    #[arg(help_heading = "Slices, checkpoints and memory", long, allow_negative_numbers = true, value_parser = whole::<u32>, value_name = "K")]
     first_iteration: Option<u32>,
     /// Write the sum layers into the EXR even for a whole render (to merge it later).
-    #[arg(long)]
+    #[arg(help_heading = "Slices, checkpoints and memory", long)]
     keep_sums: bool,
     /// Write a checkpoint every SECONDS (0: after every iteration), and at the end.
-    #[arg(long, allow_negative_numbers = true, value_name = "SECONDS")]
+    #[arg(
+        help_heading = "Slices, checkpoints and memory",
+        long,
+        allow_negative_numbers = true,
+        value_name = "SECONDS"
+    )]
     checkpoint_every: Option<f64>,
     /// Checkpoint file [default: the output with extension .checkpoint]. Also written on
     /// Ctrl-C.
-    #[arg(long, value_name = "PATH")]
+    #[arg(help_heading = "Slices, checkpoints and memory", long, value_name = "PATH")]
     checkpoint: Option<PathBuf>,
     /// Continue the render a checkpoint holds (same scene and settings; the budget counts
     /// the iterations already done).
-    #[arg(long, value_name = "CHECKPOINT")]
+    #[arg(help_heading = "Slices, checkpoints and memory", long, value_name = "CHECKPOINT")]
     resume: Option<PathBuf>,
     /// Memory the render may use (e.g. 8G), instead of what the machine has available.
-    #[arg(long, allow_hyphen_values = true, value_name = "SIZE")]
+    #[arg(
+        help_heading = "Slices, checkpoints and memory",
+        long,
+        allow_hyphen_values = true,
+        value_name = "SIZE"
+    )]
     max_memory: Option<String>,
     /// Render for this many seconds instead of a fixed sample count.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(help_heading = "Algorithm and budget", long, allow_negative_numbers = true)]
     time: Option<f64>,
     /// Image width (default: the scene's; keeps the aspect ratio if only one is given).
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
+    #[arg(help_heading = "Output", long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     width: Option<u32>,
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
+    /// Image height (default: the scene's; keeps the aspect ratio if only one is given).
+    #[arg(help_heading = "Output", long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     height: Option<u32>,
     #[command(flatten)]
     run: RunArgs,
     /// Output EXR, ending in .exr (default: renders/SCENE-ALGO.exr); a PNG is written beside
     /// it.
-    #[arg(short, long)]
+    #[arg(help_heading = "Output", short, long)]
     output: Option<PathBuf>,
     #[command(flatten)]
     heuristics: HeuristicArgs,
     /// Weigh vcm/bpt with the general full-path evaluator (same weights, linear cost).
-    #[arg(long)]
+    #[arg(help_heading = "Bidirectional heuristics", long)]
     general_mis: bool,
     /// Only the weighted contribution of the connection with S view and T light vertices
     /// (e.g. `--technique 2,1`: next-event estimation at the first hit), as strategy images.
-    #[arg(long, value_parser = parse_technique)]
+    #[arg(help_heading = "Diagnostics", long, value_parser = parse_technique)]
     technique: Option<(u32, u32)>,
     /// Only the contributions of paths with exactly K segments (any algorithm; with
     /// --technique, that technique's paths of that length): one bounce count at a time.
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, value_name = "K")]
+    #[arg(help_heading = "Diagnostics", long, allow_negative_numbers = true, value_parser = whole::<u32>, value_name = "K")]
     path_length: Option<u32>,
     /// Trace each view vertex's connection shadow rays as Embree packets (the same image).
-    #[arg(long)]
+    #[arg(help_heading = "Diagnostics", long)]
     connection_packets: bool,
     /// Extra EXR layers from a probe pass after the render (merging algorithms):
     /// `footprint` (footprint.view, footprint.photon: A_X and the nearest photon's A_Y at the
-    /// first vertex that can merge), `reuse` (reuse.Y: that merge's reuse factor / nΦ).
-    #[arg(long, value_delimiter = ',')]
+    /// first vertex that can merge), `reuse` (reuse.Y: that merge's reuse factor / nΦ;
+    /// reuse.min and reuse.mean over the whole view path).
+    #[arg(help_heading = "Diagnostics", long, value_delimiter = ',')]
     aov: Vec<ovcm::aov::Aov>,
     /// Jittered probes per pixel for `--aov`.
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>, default_value_t = ovcm::aov::DEFAULT_SAMPLES)]
+    #[arg(help_heading = "Diagnostics", long, allow_negative_numbers = true, value_parser = whole::<u32>, default_value_t = ovcm::aov::DEFAULT_SAMPLES)]
     aov_samples: u32,
     /// Write render statistics as JSON to this file.
-    #[arg(long)]
+    #[arg(help_heading = "Output", long)]
     stats_json: Option<PathBuf>,
     /// Exposure of the PNG in stops.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
+    #[arg(help_heading = "Output", long, allow_negative_numbers = true, default_value_t = 0.0)]
     exposure: f32,
     /// No progress bar.
-    #[arg(long, short)]
+    #[arg(help_heading = "Output", long, short)]
     quiet: bool,
 }
 
 /// Path length, seed and threads, shared by `render`, `experiment` and `profile`.
 #[derive(Args)]
+#[command(next_help_heading = "Algorithm and budget")]
 struct RunArgs {
     /// Longest path in segments (default: the scene's).
     #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     max_depth: Option<u32>,
+    /// Random seed: the same seed gives the same image, whatever the thread count.
     #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>, default_value_t = 1)]
     seed: u64,
     /// Worker threads (default: all cores; at most 4 × the cores).
@@ -242,6 +261,7 @@ impl RunArgs {
 
 /// The bidirectional algorithms' parameters, shared by `render`, `experiment` and `profile`.
 #[derive(Args)]
+#[command(next_help_heading = "Bidirectional heuristics")]
 struct HeuristicArgs {
     /// Light sub-paths per iteration for bidirectional algorithms (default: one per pixel).
     #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>)]
@@ -400,7 +420,9 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
 
     let scene_path = bundled::resolve_scene(args.scene.as_deref()).map_err(|e| e.to_string())?;
     let scene_file = loader::scene_file_path(&scene_path).map_err(|e| e.to_string())?;
+    let load_started = Instant::now();
     let loaded = loader::load_scene_reporting(&scene_path).map_err(|e| e.to_string())?;
+    let load_seconds = load_started.elapsed().as_secs_f64();
     let data = loaded.data;
     let (width, height) =
         render::resolution(args.width, args.height, (data.camera.width, data.camera.height))?;
@@ -456,8 +478,10 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     for (_, path) in &outputs {
         image_io::check_writable(path).map_err(|e| e.to_string())?;
     }
+    let hash_started = Instant::now();
     let identity = RenderIdentity::new(&scene_file, &data, &settings)
         .map_err(|e| format!("{}: cannot read the scene file: {e}", scene_file.display()))?;
+    let hash_seconds = hash_started.elapsed().as_secs_f64();
 
     let first_iteration = args.first_iteration.unwrap_or(0);
     let start = match &args.resume {
@@ -466,7 +490,18 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     };
     let resumed_iterations = start.film.as_ref().map_or(0, |f| f.iterations());
 
+    let triangles = data.meshes.iter().map(|m| m.triangles.len()).sum::<usize>();
+    let spheres = data.spheres.len();
+    let build_started = Instant::now();
     let scene = Scene::new(&device, data).map_err(|e| e.to_string())?;
+    let build_seconds = build_started.elapsed().as_secs_f64();
+    // What happens before the first iteration (per-iteration work — light sub-paths, the
+    // photon map — is in the render time; `ovcm profile` splits it).
+    say!(
+        "{}: loaded in {load_seconds:.2} s ({triangles} triangles, {spheres} spheres), scene \
+         hashed in {hash_seconds:.2} s, Embree BVH built in {build_seconds:.2} s",
+        scene.name
+    );
     if scene.lights.is_empty() {
         eprintln!(
             "warning: nothing in {} emits light; the image will be black",
@@ -604,6 +639,7 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
             "mean_pixel_std": result.film.mean_pixel_std(),
             "memory_estimate_bytes": needed.total(),
             "scene_hash": identity.scene_hash,
+            "setup_seconds": { "load": load_seconds, "hash": hash_seconds, "bvh": build_seconds },
             "checkpoint": write_checkpoint.then(|| checkpoint_path.display().to_string()),
             "provenance": provenance.iter().cloned().collect::<std::collections::BTreeMap<_, _>>(),
         });

@@ -76,6 +76,10 @@ fn renders_a_small_image_and_its_statistics() {
     assert_eq!(stats["spp"], 2);
     assert_eq!((stats["width"].as_u64(), stats["height"].as_u64()), (Some(24), Some(16)));
     assert_eq!(stats["rays"]["primary"], 24 * 16 * 2);
+    for part in ["load", "hash", "bvh"] {
+        assert!(stats["setup_seconds"][part].as_f64().is_some_and(|s| s >= 0.0), "{part}");
+    }
+    assert!(stdout.contains("Embree BVH built in"), "says what happened before: {stdout}");
     assert!(stats["rays"]["shadow"].as_u64().unwrap() > 0);
 
     let c = ovcm(&["compare", "out.exr", "out.exr", "--json"], dir.path());
@@ -117,6 +121,30 @@ fn the_exr_and_the_statistics_say_how_the_image_was_made() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap()).unwrap();
     for (key, value) in &meta.provenance {
         assert_eq!(stats["provenance"][key].as_str(), Some(value.as_str()), "{key}");
+    }
+}
+
+#[test]
+fn every_option_and_argument_has_help_text() {
+    let dir = tempfile::tempdir().unwrap();
+    for sub in ["render", "experiment", "profile", "merge", "compare", "scenes"] {
+        let o = ovcm(&[sub, "-h"], dir.path());
+        assert!(o.status.success(), "{sub} -h: {}", stderr(&o));
+        let help = String::from_utf8_lossy(&o.stdout).into_owned();
+        for line in help.lines() {
+            let entry = line.trim_start();
+            if !entry.starts_with(['-', '<', '[']) {
+                continue;
+            }
+            // "  --flag <VALUE>   What it does": a gap of two spaces, then the description.
+            let described = entry.split("  ").map(str::trim).filter(|p| !p.is_empty()).count() > 1;
+            assert!(described, "{sub}: no help text for {entry:?}");
+        }
+    }
+    let render = String::from_utf8_lossy(&ovcm(&["render", "-h"], dir.path()).stdout).into_owned();
+    for heading in ["Algorithm and budget:", "Output:", "Bidirectional heuristics:", "Diagnostics:"]
+    {
+        assert!(render.contains(heading), "render -h lacks the heading {heading}");
     }
 }
 
