@@ -420,8 +420,8 @@ fn run_scene(
                         Budget::Samples(_) => u64::from(state.iterations_done),
                         Budget::Time(_) => state.elapsed.as_millis() as u64,
                     };
-                    bar.set_position(base + step.min(per_run));
                     bar.set_message(format!("{label}: {} it", state.iterations_done));
+                    bar.set_position(base + step.min(per_run));
                     if stopped(config) {
                         Control::Stop
                     } else {

@@ -530,11 +530,19 @@ fn run_render(args: RenderArgs) -> Result<Finished, String> {
     let result = pool.install(|| {
         render::render_slice(&scene, &settings, integrator.as_ref(), start, &mut |state| {
             let mrays = state.rays.total() as f64 / state.elapsed.as_secs_f64().max(1e-9) / 1e6;
-            match settings.budget {
-                Budget::Samples(_) => bar.set_position(state.iterations_done as u64),
-                Budget::Time(_) => bar.set_position(state.elapsed.as_millis() as u64),
-            }
-            bar.set_message(format!("{} spp, {mrays:.1} Mrays/s", state.iterations_done));
+            // Each number once (the bar already counts iterations when they are the budget),
+            // and the message before the position, whose update redraws the bar with it.
+            let (message, position) = match settings.budget {
+                Budget::Samples(_) => {
+                    (format!("{mrays:.1} Mrays/s"), u64::from(state.iterations_done))
+                }
+                Budget::Time(_) => (
+                    format!("{} iterations, {mrays:.1} Mrays/s", state.iterations_done),
+                    state.elapsed.as_millis() as u64,
+                ),
+            };
+            bar.set_message(message);
+            bar.set_position(position);
             if STOP.load(Ordering::SeqCst) {
                 return Control::Stop;
             }
