@@ -408,11 +408,18 @@ impl ProfileReport {
         let _ = writeln!(s, "\nphase (wall time)            seconds   share");
         let light = self.kind(Kind::LightPass).seconds;
         let build = self.kind(Kind::PhotonMapBuild).seconds;
+        let camera = self.kind(Kind::CameraPass).seconds;
+        let film = self.kind(Kind::Film).seconds;
+        // What the phases do not cover (iteration set-up, the checks between them), so that
+        // the shares add up to 100 %.
+        let between = (wall - light - camera - film).max(0.0);
+        let wall = wall.max(light + camera + film);
         let phases = [
             ("light sub-paths", light - build),
             (Kind::PhotonMapBuild.name(), build),
-            (Kind::CameraPass.name(), self.kind(Kind::CameraPass).seconds),
-            (Kind::Film.name(), self.kind(Kind::Film).seconds),
+            (Kind::CameraPass.name(), camera),
+            (Kind::Film.name(), film),
+            ("between phases", between),
         ];
         for (name, seconds) in phases {
             let _ = write!(s, "  {name:<26} {seconds:>8.3} {:>6.1}%", 100.0 * seconds / wall);
@@ -427,12 +434,16 @@ impl ProfileReport {
             s,
             "\nwork (thread time, 1 call in {SAMPLE_EVERY} timed)   calls    seconds   share"
         );
-        let mut leaf = 0.0;
-        for kind in Kind::WORK {
+        // The rows that do not overlap, then the rest: their shares add up to 100 %. The photon
+        // queries contain their merges' MIS work, so they get a line of their own below.
+        let rows = || Kind::WORK.into_iter().filter(|&k| k != Kind::PhotonQuery);
+        let leaf: f64 = rows().map(|k| self.kind(k).seconds).sum();
+        // Sampled timings are estimates: on a loaded machine they can add up to more than the
+        // thread time. The shares are then of their sum, and the report says so.
+        let oversampled = leaf > thread_time;
+        let thread_time = thread_time.max(leaf);
+        for kind in rows() {
             let e = self.kind(kind);
-            if kind != Kind::PhotonQuery {
-                leaf += e.seconds;
-            }
             let _ = writeln!(
                 s,
                 "  {:<30} {:>10} {:>9.3} {:>6.1}%",
@@ -445,12 +456,29 @@ impl ProfileReport {
         let other = (thread_time - leaf).max(0.0);
         let _ = writeln!(
             s,
-            "  {:<30} {:>10} {:>9.3} {:>6.1}%   (BSDFs, shading, sampling, idle threads; the \
-             queries above include their merges' BSDF and MIS work)",
+            "  {:<30} {:>10} {:>9.3} {:>6.1}%   (BSDFs, shading, sampling, photon queries, idle \
+             threads)",
             "the rest",
             "",
             other,
             100.0 * other / thread_time
+        );
+        if oversampled {
+            let _ = writeln!(
+                s,
+                "  (the sampled times exceed the thread time, a busy machine's timing noise: the \
+                 shares are of their sum)"
+            );
+        }
+        let queries = self.kind(Kind::PhotonQuery);
+        let _ = writeln!(
+            s,
+            "  {:<30} {:>10} {:>9.3} {:>6.1}%   (part of the two rows above: the queries with \
+             their merges' BSDF and MIS work)",
+            Kind::PhotonQuery.name(),
+            queries.calls,
+            queries.seconds,
+            100.0 * queries.seconds / thread_time
         );
         let r = &self.replay;
         let mrays = |n: u64, t: f64| n as f64 / t.max(1e-9) / 1e6;

@@ -68,6 +68,24 @@ fn cli_prints_the_breakdown_and_writes_json() {
     for part in ["photon-map build", "MIS weights", "Embree occlusion", "traversal only"] {
         assert!(text.contains(part), "{part} missing:\n{text}");
     }
+    // The phase shares and the work shares (without the photon queries, which overlap the
+    // rows above them) each add up to 100 %, up to the rounding of their printed digits.
+    let share = |line: &str| -> f64 {
+        let field = line.split_whitespace().find(|f| f.ends_with('%')).expect("a share");
+        field.trim_end_matches('%').parse().unwrap()
+    };
+    for (heading, skip) in [("phase (wall time)", None), ("work (thread time", Some("photon-map"))]
+    {
+        let table = text.split(heading).nth(1).expect(heading);
+        let sum: f64 = table
+            .lines()
+            .skip(1)
+            .take_while(|l| l.starts_with("  ") && l.contains('%'))
+            .filter(|l| skip.is_none_or(|p| !l.trim_start().starts_with(p)))
+            .map(share)
+            .sum();
+        assert!((sum - 100.0).abs() < 0.35, "{heading}: shares add up to {sum}:\n{text}");
+    }
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(report["threads"], 1);
