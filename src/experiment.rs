@@ -380,8 +380,13 @@ fn run_scene(
     run_index: &mut u64,
     per_run: u64,
 ) -> Result<SceneReport, String> {
-    let Planned { data, width, height, reference, reference_note, .. } = planned;
+    let Planned { data, width, height, reference, reference_note, inputs } = planned;
     let name = data.name.clone();
+    // The scene file comes first among the inputs: with the resolved scene, its hash.
+    let scene_file = inputs.first().ok_or_else(|| format!("scene {name}: no scene file"))?;
+    let scene_bytes = std::fs::read(scene_file)
+        .map_err(|e| format!("{}: cannot read the scene file: {e}", scene_file.display()))?;
+    let scene_hash = crate::identity::scene_hash(&scene_bytes, &data);
     let max_depth = config.max_depth.unwrap_or(data.max_depth);
     let triangles: usize = data.meshes.iter().map(|m| m.triangles.len()).sum();
     let scene = Scene::new(device, data).map_err(|e| e.to_string())?;
@@ -434,13 +439,20 @@ fn run_scene(
         let files = RunFiles::new(&name, algorithm);
         let image = result.film.to_image();
         let sigma = sigma_image(&result.film);
+        let identity = crate::identity::RenderIdentity {
+            scene: name.clone(),
+            scene_hash: scene_hash.clone(),
+            settings: crate::identity::image_settings(&settings),
+        };
+        let provenance = identity.provenance(device.version());
         let metadata = |what: String| ImageMetadata {
             scene: name.clone(),
             algorithm: what,
             spp: u64::from(result.iterations),
             seed: config.seed,
             seconds: result.seconds,
-            ..ImageMetadata::default()
+            provenance: provenance.clone(),
+            world_to_camera: Some(scene.camera(width, height).world_to_camera()),
         };
         let out = |file: &str| config.out.join(file);
         let io = |e: image_io::ImageError| e.to_string();

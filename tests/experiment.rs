@@ -390,10 +390,17 @@ fn a_reference_at_a_multiple_of_the_resolution_is_box_downsampled() {
     let run = &scene["runs"][0];
     assert!(run["mean_pixel_std"].is_null(), "one iteration: no s̄, got {}", run["mean_pixel_std"]);
     let (reference, _) = image_io::read_exr(scene["reference"].as_str().unwrap()).unwrap();
-    let (image, _) = image_io::read_exr(
+    let (image, meta) = image_io::read_exr(
         dir.path().join("out").join(run["files"]["image_exr"].as_str().unwrap()),
     )
     .unwrap();
+    // The experiment's images say how they were made, as the render's do.
+    let meta = meta.expect("metadata");
+    let record = |key: &str| meta.provenance.iter().find(|(k, _)| k == key).map(|(_, v)| v.clone());
+    assert_eq!(record("settings.algorithm").as_deref(), Some("pt"));
+    assert_eq!(record("settings.width").as_deref(), Some("32"));
+    assert_eq!(record("scene_hash").map(|h| h.len()), Some(64));
+    assert!(record("embree").is_some() && meta.world_to_camera.is_some());
     let mut block_means = Vec::new();
     for y in 0..32 {
         for x in 0..32 {
