@@ -59,23 +59,26 @@ impl ViewVisitor for Probe<'_> {
         };
         let i = at.view.len() - 1;
         let mut scratch = GeneralPath::default();
-        let nearest = nearest_photon(self.photons, at.surface.point, pass.k.radius);
+        // The merge with the nearest photon: its reuse factor (once), and its full path's
+        // footprints at the first vertex.
+        let nearest = nearest_photon(self.photons, at.surface.point, pass.k.radius)
+            .map(|photon| pass.probe_reuse(at, &photon, &mut scratch));
         if !self.first_done {
             self.first_done = true;
-            scratch.start_view(at.view);
-            self.result.view_footprint = Some(scratch.path.footprints(epsilon)[i].0);
-            if let Some(photon) = &nearest {
-                let reuse = pass.probe_reuse(at, photon, &mut scratch);
-                let photon_footprint = scratch.path.footprints(epsilon)[i].1;
-                self.result.photon = Some((photon_footprint, reuse));
+            // `scratch` holds the nearest photon's full path, if there is one; the view
+            // footprints come from the view side alone either way.
+            if nearest.is_none() {
+                scratch.start_view(at.view);
             }
+            let footprints = scratch.path.footprints(epsilon);
+            self.result.view_footprint = Some(footprints[i].0);
+            self.result.photon = nearest.map(|reuse| (footprints[i].1, reuse));
         }
         let (state, max_depth) = (at.state, pass.engine.settings.max_depth);
         if state.path_length >= max_depth {
             return false; // the render merges no photon here: the path would be too long
         }
-        if let Some(photon) = &nearest {
-            let reuse = pass.probe_reuse(at, photon, &mut scratch);
+        if let Some(reuse) = nearest {
             let min = self.result.path_min_reuse.map_or(reuse, |m| m.min(reuse));
             self.result.path_min_reuse = Some(min);
         }

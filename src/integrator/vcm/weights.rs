@@ -54,11 +54,11 @@ impl VcmPass<'_> {
         scratch: &mut GeneralPath,
     ) -> Option<f32> {
         let lights = &self.scene.lights;
-        let Light::Environment(env) = &lights.lights[light_index] else { return None };
+        let light = &lights.lights[light_index];
+        let Light::Environment(env) = light else { return None };
         let pick = lights.selection_pmf(light_index);
         let (pdf_pos, pdf_dir) = env.pdf_emission();
         if self.general() {
-            let light = &lights.lights[light_index];
             let disk = light.emission_disk_distance(escaped.origin, escaped.direction)?;
             let end =
                 DistantEnd { pick, pdf_pos, pdf_dir, disk_distance: disk, delta_direction: false };
