@@ -92,21 +92,30 @@ pub struct Bsdf<'a> {
     pub shading: Frame,
     /// Unit geometric normal, on the same side as the shading normal.
     pub geometric_normal: Vec3,
+    /// The material's non-delta reflection model (`None`: delta-only), set up once here
+    /// rather than in every `eval`/`pdf`/`sample`: a bidirectional vertex evaluates its BSDF
+    /// once per connection and merge.
+    reflection: Option<Reflection>,
 }
 
 impl<'a> Bsdf<'a> {
     pub fn new(material: &'a Material, shading_normal: Vec3, geometric_normal: Vec3) -> Bsdf<'a> {
-        Bsdf { material, shading: Frame::from_normal(shading_normal), geometric_normal }
+        Bsdf {
+            material,
+            shading: Frame::from_normal(shading_normal),
+            geometric_normal,
+            reflection: Reflection::of(material),
+        }
     }
 
     /// True when every lobe is a delta (mirror, smooth dielectric): skip NEE and connections.
     pub fn is_delta(&self) -> bool {
-        matches!(self.material, Material::Mirror { .. } | Material::Dielectric { .. })
+        self.reflection.is_none()
     }
 
     /// `f(wo, wi)` and both densities; zero for delta-only materials.
     pub fn eval(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> BsdfEval {
-        let Some(lobe) = self.reflection() else { return BsdfEval::ZERO };
+        let Some(lobe) = &self.reflection else { return BsdfEval::ZERO };
         let Some((wo_l, wi_l)) = self.reflection_pair(wo, wi) else { return BsdfEval::ZERO };
         let e = lobe.eval(wo_l, wi_l);
         BsdfEval { f: e.f * self.adjoint_factor(wo, wi, mode), ..e }
@@ -116,7 +125,7 @@ impl<'a> Bsdf<'a> {
     /// depend on `mode`; the parameter keeps the call sites symmetric with `eval`.
     pub fn pdf(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> (f32, f32) {
         let _ = mode;
-        let Some(lobe) = self.reflection() else { return (0.0, 0.0) };
+        let Some(lobe) = &self.reflection else { return (0.0, 0.0) };
         match self.reflection_pair(wo, wi) {
             Some((wo_l, wi_l)) => lobe.pdf(wo_l, wi_l),
             None => (0.0, 0.0),
@@ -136,7 +145,7 @@ impl<'a> Bsdf<'a> {
             return None;
         }
         let wo_l = self.shading.to_local(wo);
-        let (wi_l, f, pdf_w_fwd, pdf_w_rev, delta, transmission) = match self.reflection() {
+        let (wi_l, f, pdf_w_fwd, pdf_w_rev, delta, transmission) = match &self.reflection {
             Some(lobe) => {
                 // Two-sided: sample with wo mirrored above the shading frame, mirror back.
                 let flip = wo_l.z < 0.0;
@@ -187,20 +196,6 @@ impl<'a> Bsdf<'a> {
             Material::Mirror { reflectance } => reflectance,
             Material::Dielectric { tint, .. } => tint,
         }
-    }
-
-    /// The non-delta reflection model, `None` for the delta-only materials.
-    fn reflection(&self) -> Option<Reflection> {
-        Some(match *self.material {
-            Material::Diffuse { albedo } => Reflection::Lambert(lambert::Lambert { albedo }),
-            Material::Glossy { diffuse, specular, exponent } => {
-                Reflection::Glossy(glossy::Glossy::new(diffuse, specular, exponent))
-            }
-            Material::RoughConductor { reflectance, roughness } => {
-                Reflection::Ggx(ggx::GgxConductor::new(reflectance, roughness))
-            }
-            Material::Mirror { .. } | Material::Dielectric { .. } => return None,
-        })
     }
 
     /// Local directions of a reflection pair, mirrored so that `wo` is above the shading
@@ -256,6 +251,7 @@ struct DeltaSample {
 
 /// The non-delta reflection models, in the local shading frame with `wo.z > 0` (and, for
 /// `eval`/`pdf`, `wi.z > 0`).
+#[derive(Debug, Clone, Copy)]
 enum Reflection {
     Lambert(lambert::Lambert),
     Glossy(glossy::Glossy),
@@ -263,6 +259,20 @@ enum Reflection {
 }
 
 impl Reflection {
+    /// The non-delta reflection model, `None` for the delta-only materials.
+    fn of(material: &Material) -> Option<Reflection> {
+        Some(match *material {
+            Material::Diffuse { albedo } => Reflection::Lambert(lambert::Lambert { albedo }),
+            Material::Glossy { diffuse, specular, exponent } => {
+                Reflection::Glossy(glossy::Glossy::new(diffuse, specular, exponent))
+            }
+            Material::RoughConductor { reflectance, roughness } => {
+                Reflection::Ggx(ggx::GgxConductor::new(reflectance, roughness))
+            }
+            Material::Mirror { .. } | Material::Dielectric { .. } => return None,
+        })
+    }
+
     fn eval(&self, wo: Vec3, wi: Vec3) -> BsdfEval {
         match self {
             Reflection::Lambert(l) => l.eval(wo, wi),
