@@ -20,6 +20,7 @@
 //! mean is then taken over its remaining estimates, which is why the count is kept per pixel.
 
 use glam::DVec3;
+use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::image::Image;
@@ -71,6 +72,10 @@ pub struct Film {
     iterations: u64,
     nonfinite: u64,
 }
+
+/// Pixels per parallel task of [`Film::add_iteration`]: a few thousand, so that the tasks
+/// outweigh rayon's scheduling.
+const FILM_CHUNK: usize = 4096;
 
 fn pixel_count(width: u32, height: u32) -> usize {
     width as usize * height as usize
@@ -140,20 +145,45 @@ impl Film {
                 self.height
             );
         }
-        for (i, &camera) in estimates.iter().enumerate() {
-            let splat = splats.map_or(Rgb::ZERO, |s| s[i]);
-            if !camera.is_finite() || !splat.is_finite() {
-                self.nonfinite += 1;
-                continue;
-            }
-            let camera = camera.as_dvec3();
-            let splat = splat.as_dvec3();
-            let combined = camera + splat;
-            self.sum[i] += camera;
-            self.splat_sum[i] += splat;
-            self.sum_sq[i] += combined * combined;
-            self.count[i] += 1;
-        }
+        // The film pass runs between two camera passes with the other threads idle, so it is
+        // split over them; each pixel's sums are its own, so the result does not depend on
+        // the split.
+        let skipped: u64 = self
+            .sum
+            .par_chunks_mut(FILM_CHUNK)
+            .zip(self.splat_sum.par_chunks_mut(FILM_CHUNK))
+            .zip(self.sum_sq.par_chunks_mut(FILM_CHUNK))
+            .zip(self.count.par_chunks_mut(FILM_CHUNK))
+            .zip(estimates.par_chunks(FILM_CHUNK))
+            .enumerate()
+            .map(|(chunk, ((((sum, splat_sum), sum_sq), count), estimates))| {
+                let splats = splats.map(|s| &s[chunk * FILM_CHUNK..][..estimates.len()]);
+                let mut skipped = 0;
+                for (i, &camera) in estimates.iter().enumerate() {
+                    // Without splats (path tracing) the splat sums stay zero: adding 0 to
+                    // them, and to the combined estimate, would change nothing.
+                    let splat = splats.map(|s| s[i]);
+                    if !camera.is_finite() || !splat.is_none_or(|s| s.is_finite()) {
+                        skipped += 1;
+                        continue;
+                    }
+                    let camera = camera.as_dvec3();
+                    let combined = match splat {
+                        Some(splat) => {
+                            let splat = splat.as_dvec3();
+                            splat_sum[i] += splat;
+                            camera + splat
+                        }
+                        None => camera,
+                    };
+                    sum[i] += camera;
+                    sum_sq[i] += combined * combined;
+                    count[i] += 1;
+                }
+                skipped
+            })
+            .sum();
+        self.nonfinite += skipped;
         self.iterations += 1;
     }
 
