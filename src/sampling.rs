@@ -176,6 +176,7 @@ impl Distribution1D {
     }
 
     /// An index with probability `pmf(index)`, and `u` rescaled to [0, 1) within its bin.
+    #[inline]
     pub fn sample(&self, u: f32) -> (usize, f32) {
         // First i with cdf[i + 1] > u, skipping zero-weight bins.
         let i = self.cdf[1..].partition_point(|&c| c <= u).min(self.pmf.len() - 1);

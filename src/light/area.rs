@@ -34,6 +34,7 @@ impl TriangleLight {
         self.p0 + self.e1 * b.x + self.e2 * b.y
     }
 
+    #[inline]
     pub fn sample_incident(&self, reference: Vec3, u: Vec2) -> Option<LightSample> {
         if self.area <= 0.0 {
             return None;
@@ -79,6 +80,7 @@ impl SphereLight {
         4.0 * PI * self.radius * self.radius
     }
 
+    #[inline]
     pub fn sample_incident(&self, reference: Vec3, u: Vec2) -> Option<LightSample> {
         let n = uniform_sphere(u);
         incident_from_point(reference, self.center + n * self.radius, n, self.area(), self.radiance)

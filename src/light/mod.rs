@@ -80,6 +80,7 @@ pub enum Light {
 }
 
 impl Light {
+    #[inline]
     pub fn sample_incident(&self, reference: Vec3, u: Vec2) -> Option<LightSample> {
         match self {
             Light::Triangle(l) => l.sample_incident(reference, u),
@@ -181,6 +182,7 @@ impl LightSet {
     }
 
     /// A light chosen in proportion to power, with its probability and `u` rescaled.
+    #[inline]
     pub fn choose(&self, u: f32) -> Option<(usize, &Light, f32, f32)> {
         let selection = self.selection.as_ref()?;
         let (index, rescaled) = selection.sample(u);

@@ -201,6 +201,7 @@ impl<'a> Bsdf<'a> {
     /// Local directions of a reflection pair, mirrored so that `wo` is above the shading
     /// frame; `None` unless both are strictly on the same side of the geometric normal and of
     /// the shading normal.
+    #[inline]
     fn reflection_pair(&self, wo: Vec3, wi: Vec3) -> Option<(Vec3, Vec3)> {
         let cos_go = wo.dot(self.geometric_normal);
         let cos_gi = wi.dot(self.geometric_normal);
