@@ -274,6 +274,7 @@ impl Reflection {
         })
     }
 
+    #[inline]
     fn eval(&self, wo: Vec3, wi: Vec3) -> BsdfEval {
         match self {
             Reflection::Lambert(l) => l.eval(wo, wi),
@@ -282,6 +283,7 @@ impl Reflection {
         }
     }
 
+    #[inline]
     fn pdf(&self, wo: Vec3, wi: Vec3) -> (f32, f32) {
         match self {
             Reflection::Lambert(l) => l.pdf(wo, wi),
@@ -291,6 +293,7 @@ impl Reflection {
     }
 
     /// A direction above the shading frame, or `None` if the lobe's sample fell below it.
+    #[inline]
     fn sample_wi(&self, wo: Vec3, u_lobe: f32, u: Vec2) -> Option<Vec3> {
         let wi = match self {
             Reflection::Lambert(l) => Some(l.sample_wi(u)),

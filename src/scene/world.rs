@@ -87,6 +87,7 @@ impl SurfaceHit {
 
     /// A shadow ray towards light sample `light`: to its point, or along its direction
     /// when the light is distant.
+    #[inline]
     pub fn shadow_ray_to_light(&self, light: &LightSample) -> Ray {
         if light.distance.is_finite() {
             self.shadow_ray_to(self.point + light.wi * light.distance, light.normal)
@@ -245,6 +246,7 @@ impl Scene {
     }
 
     /// Turns an Embree hit of `ray` into the surface it hit.
+    #[inline]
     pub fn surface_hit(&self, ray: &Ray, hit: &Hit) -> SurfaceHit {
         let point = ray.at(hit.t);
         match self.geometry[hit.geometry_id as usize] {
