@@ -10,15 +10,26 @@
 //!   setup checks that packets give the single rays' answers, and after the groups the four
 //!   ways are also run interleaved (best of `OVCM_TRAVERSAL_ROUNDS`, default 30), the numbers
 //!   to quote on a shared machine. `cargo bench --bench traversal -- "connection rays,"` runs
-//!   only these.
+//!   only these;
+//! * Embree's two-level BVH (`BuildQuality::Low`, the wrapper's default) traces the rays of
+//!   small scenes in less time than its one-level SAH builds (`Medium`, `High`) and ties with
+//!   them on big-mesh, with the same hits: every ray of a VCM render (64², one iteration,
+//!   recorded as `ovcm profile` records them) replayed through the scene built at each
+//!   quality — hits checked equal, then the three interleaved, best of
+//!   `OVCM_TRAVERSAL_ROUNDS`; big-mesh at its full million triangles unless
+//!   `OVCM_GENERATED_TRIANGLES` says otherwise. `cargo bench --bench traversal -- "build
+//!   quality"` runs only this.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use glam::{Vec2, Vec3};
-use ovcm::embree::{query::PacketWidth, query::Width, Coherence, Device, Ray};
+use ovcm::embree::{
+    self, query::PacketWidth, query::Width, BuildQuality, Coherence, Device, Hit, Ray,
+};
 use ovcm::integrator::Algorithm;
+use ovcm::profile::{self, RecordedRays};
 use ovcm::render::{self, Budget, RenderSettings};
 use ovcm::sampling::Sampler;
-use ovcm::scene::{bundled, loader, Scene};
+use ovcm::scene::{bundled, loader, Scene, SceneData};
 use std::time::Duration;
 
 mod common;
@@ -264,12 +275,122 @@ fn connection_rays_interleaved(_: &mut Criterion) {
     }
 }
 
+/// `data`'s geometry as `Scene::new` gives it to Embree (non-empty meshes in order, then one
+/// geometry of every sphere), so geometry ids match the renderer's, built at `quality`.
+fn accel(device: &Device, data: &SceneData, quality: BuildQuality) -> embree::Scene {
+    let mut builder = device.scene_builder_with(quality).expect("scene");
+    for mesh in data.meshes.iter().filter(|m| !m.triangles.is_empty()) {
+        builder.add_triangles(&mesh.positions, &mesh.triangles).expect("mesh");
+    }
+    if !data.spheres.is_empty() {
+        let packed: Vec<_> = data.spheres.iter().map(|s| s.center.extend(s.radius)).collect();
+        builder.add_spheres(&packed).expect("spheres");
+    }
+    builder.commit().expect("commit")
+}
+
+/// Every ray of one VCM iteration of `scene` at 64², as a profile's recording run keeps them.
+fn recorded_rays(scene: &Scene, packet_width: usize) -> RecordedRays {
+    let settings = RenderSettings {
+        seed: 3,
+        packet_width,
+        ..RenderSettings::new(Algorithm::Vcm, 64, 64, Budget::Samples(1))
+    };
+    profile::start(true);
+    render::render(scene, &settings, &|_| {});
+    profile::finish_recording()
+}
+
+/// The three kinds of recorded rays traced through `accel`: closest hits, occlusion, primary
+/// packets of 16.
+fn replay(
+    accel: &embree::Scene,
+    rays: &RecordedRays,
+) -> (Vec<Option<Hit>>, Vec<bool>, Vec<Option<Hit>>) {
+    let closest = rays.closest.iter().map(|r| accel.intersect(r)).collect();
+    let occluded = rays.occlusion.iter().map(|r| accel.occluded(r)).collect();
+    let primary =
+        rays.primary.chunks(16).flat_map(|c| packet16(accel, c)[..c.len()].to_vec()).collect();
+    (closest, occluded, primary)
+}
+
+/// Closest hits of up to 16 rays as one packet (the lanes past `rays` unused).
+fn packet16(accel: &embree::Scene, rays: &[Ray]) -> [Option<Hit>; 16] {
+    let packet: [Ray; 16] = std::array::from_fn(|i| rays[i.min(rays.len() - 1)]);
+    let valid: [bool; 16] = std::array::from_fn(|i| i < rays.len());
+    accel.intersect_packet(&packet, &valid, Coherence::Coherent)
+}
+
+fn build_quality(_: &mut Criterion) {
+    let rounds: usize =
+        std::env::var("OVCM_TRAVERSAL_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(30);
+    let qualities = [BuildQuality::Low, BuildQuality::Medium, BuildQuality::High];
+    let device = Device::new().expect("device");
+    let options = loader::LoadOptions::from_env().expect("OVCM_GENERATED_TRIANGLES");
+    println!(
+        "\nbuild quality: a VCM iteration's rays (64²) replayed, best of {rounds} interleaved \
+         rounds, ns per ray (closest hit / occlusion / primary in packets of 16) and build ms:"
+    );
+    println!("| scene | triangles | low | medium | high |");
+    println!("|---|---|---|---|---|");
+    for name in ["cornell-box", "smallvcm-1", "smallvcm-4", "big-mesh"] {
+        let path = bundled::bundled_scenes_dir().join(name);
+        let data = loader::load_scene_with_options(&path, &options).expect("scene loads").data;
+        let triangles: usize = data.meshes.iter().map(|m| m.triangles.len()).sum();
+        let built: Vec<(embree::Scene, f64)> = qualities
+            .iter()
+            .map(|&q| {
+                let start = std::time::Instant::now();
+                let a = accel(&device, &data, q);
+                (a, start.elapsed().as_secs_f64())
+            })
+            .collect();
+        let scene = Scene::new(&device, data).expect("scene builds");
+        let rays = recorded_rays(&scene, 16);
+        let reference = replay(&built[0].0, &rays);
+        for ((a, _), q) in built.iter().zip(qualities).skip(1) {
+            assert!(replay(a, &rays) == reference, "{name}: {q:?} gives other hits than Low");
+        }
+        let mut best = vec![[f64::MAX; 3]; built.len()];
+        for _ in 0..rounds.max(1) {
+            for ((a, _), best) in built.iter().zip(&mut best) {
+                let kinds: [&dyn Fn() -> usize; 3] = [
+                    &|| rays.closest.iter().filter(|r| a.intersect(r).is_some()).count(),
+                    &|| rays.occlusion.iter().filter(|r| a.occluded(r)).count(),
+                    &|| replay_primary(a, &rays.primary),
+                ];
+                for (kind, best) in kinds.iter().zip(best.iter_mut()) {
+                    let start = std::time::Instant::now();
+                    std::hint::black_box(kind());
+                    *best = best.min(start.elapsed().as_secs_f64());
+                }
+            }
+        }
+        let n = [rays.closest.len(), rays.occlusion.len(), rays.primary.len()];
+        let cells: Vec<String> = best
+            .iter()
+            .zip(&built)
+            .map(|(b, (_, build))| {
+                let ns: Vec<String> =
+                    (0..3).map(|k| format!("{:.0}", b[k] / n[k].max(1) as f64 * 1e9)).collect();
+                format!("{} ({:.1} ms)", ns.join(" / "), build * 1e3)
+            })
+            .collect();
+        println!("| {name} | {triangles} | {} |", cells.join(" | "));
+    }
+}
+
+fn replay_primary(accel: &embree::Scene, rays: &[Ray]) -> usize {
+    rays.chunks(16).map(|c| packet16(accel, c).iter().filter(|h| h.is_some()).count()).sum()
+}
+
 criterion_group!(
     benches,
     primary_ray_packets,
     path_tracing_throughput,
     connection_shadow_packets,
     connection_rays_real_scenes,
-    connection_rays_interleaved
+    connection_rays_interleaved,
+    build_quality
 );
 criterion_main!(benches);

@@ -6,13 +6,15 @@
 //! [`SAMPLE_EVERY`] of each kind and counts all of them; a kind's time is its call count times
 //! the mean of its timed calls. Phases (light pass, photon-map build, camera pass, film) are
 //! few and long, so they are timed whole. Switched off, each hook costs one relaxed atomic
-//! load; hooks sit only on calls that cost far more than that (traversal, MIS weights, photon
-//! queries) — BSDF calls are too cheap and too many, and fall into "the rest". A recording
-//! run instead keeps every ray traced, for the profile's replay through Embree alone.
+//! load and a branch (a ray's timing and recording share one: [`trace`]; callgrind: 2
+//! instructions per ray); hooks sit only on calls that cost far more than that (traversal,
+//! MIS weights, photon queries) — BSDF calls are too cheap and too many, and fall into "the
+//! rest". A recording run instead keeps every ray traced, for the profile's replay through
+//! Embree alone.
 
 use crate::embree::Ray;
 use std::cell::RefCell;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -69,8 +71,15 @@ impl Kind {
 
 const KINDS: usize = 9;
 
-static TIMING: AtomicBool = AtomicBool::new(false);
-static RECORDING: AtomicBool = AtomicBool::new(false);
+/// What the hooks do: nothing ([`OFF`]), time ([`TIMING`]) or record rays ([`RECORDING`]).
+static MODE: AtomicU8 = AtomicU8::new(OFF);
+const OFF: u8 = 0;
+const TIMING: u8 = 1;
+const RECORDING: u8 = 2;
+
+fn mode() -> u8 {
+    MODE.load(Ordering::Relaxed)
+}
 
 #[derive(Debug, Clone, Copy, Default)]
 struct Tally {
@@ -108,9 +117,28 @@ static COLLECTED: Mutex<Vec<Local>> = Mutex::new(Vec::new());
 /// otherwise).
 #[inline]
 pub fn time<R>(kind: Kind, f: impl FnOnce() -> R) -> R {
-    if !TIMING.load(Ordering::Relaxed) {
+    if mode() != TIMING {
         return f();
     }
+    timed(kind, f)
+}
+
+/// Traces a single ray with `f`: [`time`]s it as `kind` ([`Kind::ClosestHit`] or
+/// [`Kind::Occlusion`]) if timing, records it if recording; one atomic load when off.
+#[inline]
+pub fn trace<R>(kind: Kind, ray: &Ray, f: impl FnOnce() -> R) -> R {
+    match mode() {
+        OFF => f(),
+        TIMING => timed(kind, f),
+        _ => {
+            record(ray, kind == Kind::Occlusion);
+            f()
+        }
+    }
+}
+
+/// [`time`] once timing is known to be on.
+fn timed<R>(kind: Kind, f: impl FnOnce() -> R) -> R {
     let timed = LOCAL.with(|l| {
         let mut l = l.borrow_mut();
         let tally = &mut l.tallies[kind as usize];
@@ -154,31 +182,27 @@ fn timer_cost() -> Duration {
 /// Adds `n` processed items (e.g. the photons of a build) to `kind`'s tally, if timing.
 #[inline]
 pub fn count_items(kind: Kind, n: u64) {
-    if TIMING.load(Ordering::Relaxed) {
+    if mode() == TIMING {
         LOCAL.with(|l| l.borrow_mut().tallies[kind as usize].items += n);
     }
 }
 
-/// Records a single ray traced for a closest hit (`occlusion == false`) or a shadow query,
-/// if a recording run is on.
-#[inline]
-pub fn record(ray: &Ray, occlusion: bool) {
-    if RECORDING.load(Ordering::Relaxed) {
-        LOCAL.with(|l| {
-            let rays = &mut l.borrow_mut().rays;
-            if occlusion {
-                rays.occlusion.push(*ray)
-            } else {
-                rays.closest.push(*ray)
-            }
-        });
-    }
+/// Records a single ray traced for a closest hit (`occlusion == false`) or a shadow query.
+fn record(ray: &Ray, occlusion: bool) {
+    LOCAL.with(|l| {
+        let rays = &mut l.borrow_mut().rays;
+        if occlusion {
+            rays.occlusion.push(*ray)
+        } else {
+            rays.closest.push(*ray)
+        }
+    });
 }
 
 /// Records one packet of primary rays (its valid lanes), if a recording run is on.
 #[inline]
 pub fn record_primary(rays: &[Ray]) {
-    if RECORDING.load(Ordering::Relaxed) {
+    if mode() == RECORDING {
         LOCAL.with(|l| l.borrow_mut().rays.primary.extend_from_slice(rays));
     }
 }
@@ -191,14 +215,12 @@ pub fn start(record: bool) {
         c.clear();
     }
     timer_cost();
-    TIMING.store(!record, Ordering::SeqCst);
-    RECORDING.store(record, Ordering::SeqCst);
+    MODE.store(if record { RECORDING } else { TIMING }, Ordering::SeqCst);
 }
 
 /// Stops and gathers every thread's results (call it in the pool that rendered).
 fn stop() -> Vec<Local> {
-    TIMING.store(false, Ordering::SeqCst);
-    RECORDING.store(false, Ordering::SeqCst);
+    MODE.store(OFF, Ordering::SeqCst);
     let gather = || {
         let local = LOCAL.with(|l| std::mem::take(&mut *l.borrow_mut()));
         if let Ok(mut c) = COLLECTED.lock() {

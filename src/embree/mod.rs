@@ -14,7 +14,7 @@ use std::ffi::{c_char, c_void, CStr};
 use std::fmt;
 use std::sync::Mutex;
 
-use glam::{Vec3, Vec4};
+use glam::{Vec3, Vec3A, Vec4};
 
 #[cfg(not(feature = "embree4"))]
 mod sys {
@@ -91,6 +91,31 @@ impl fmt::Debug for Device {
     }
 }
 
+/// Embree's scene build quality, which picks its BVH builder (the scene flags stay
+/// `RTC_SCENE_FLAG_NONE`: `COMPACT` costs 15–45 % more instructions per ray and `ROBUST`
+/// changes hits).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BuildQuality {
+    /// A BVH per geometry (SAH at the geometry's own quality, medium) under a BVH over the
+    /// geometries: Embree's two-level builder.
+    Low,
+    /// One SAH BVH over every primitive.
+    Medium,
+    /// One SAH BVH with spatial splits.
+    High,
+}
+
+impl BuildQuality {
+    /// The two-level BVH. On scenes of a few dozen triangles Embree's one-level builders
+    /// (medium, high) stop at a single 8-wide node whose leaves hold every triangle
+    /// (surface-area cost 6.0 on cornell-box against the two-level BVH's 3.3), so every ray
+    /// tests most triangles; split by mesh, a ray tests few. On one large mesh the two are
+    /// the same tree. Measured (`cargo bench --bench traversal -- "build quality"`, and
+    /// callgrind): 10–32 % fewer instructions per ray on cornell-box and SmallVCM's scenes,
+    /// equal on big-mesh, every hit the same.
+    pub const DEFAULT: BuildQuality = BuildQuality::Low;
+}
+
 impl Device {
     /// A device with Embree's default configuration.
     pub fn new() -> Result<Device, EmbreeError> {
@@ -148,8 +173,13 @@ impl Device {
         }
     }
 
-    /// Starts a scene.
+    /// Starts a scene built at [`BuildQuality::DEFAULT`].
     pub fn scene_builder(&self) -> Result<SceneBuilder, EmbreeError> {
+        self.scene_builder_with(BuildQuality::DEFAULT)
+    }
+
+    /// Starts a scene built at `quality` (the traversal bench compares them).
+    pub fn scene_builder_with(&self, quality: BuildQuality) -> Result<SceneBuilder, EmbreeError> {
         // SAFETY: creating a scene on a live device.
         let raw = unsafe { sys::rtcNewScene(self.handle.raw) };
         self.check("rtcNewScene")?;
@@ -157,8 +187,13 @@ impl Device {
             return Err(EmbreeError::new("rtcNewScene returned null"));
         }
         let scene = SceneHandle { raw, _device: self.clone() };
-        // SAFETY: `raw` is a live scene; static scenes are worth Embree's best BVH.
-        unsafe { sys::rtcSetSceneBuildQuality(raw, sys::RTCBuildQuality::HIGH) };
+        let quality = match quality {
+            BuildQuality::Low => sys::RTCBuildQuality::LOW,
+            BuildQuality::Medium => sys::RTCBuildQuality::MEDIUM,
+            BuildQuality::High => sys::RTCBuildQuality::HIGH,
+        };
+        // SAFETY: `raw` is a live scene.
+        unsafe { sys::rtcSetSceneBuildQuality(raw, quality) };
         Ok(SceneBuilder { scene, geometry_count: 0 })
     }
 }
@@ -340,11 +375,12 @@ impl Ray {
     /// any other ray as hitting nothing: Embree asserts on them (or misbehaves without
     /// assertions), so a degenerate scene must not reach it with one.
     pub fn is_traceable(&self) -> bool {
-        let bound = Vec3::splat(MAX_RAY_COMPONENT);
-        self.origin.abs().cmple(bound).all()
-            && self.direction.abs().cmple(bound).all()
-            && !self.t_near.is_nan()
-            && !self.t_far.is_nan()
+        // Without short-circuits: one SIMD test instead of a branch per component (this runs
+        // on every ray).
+        let bound = Vec3A::splat(MAX_RAY_COMPONENT);
+        let within = Vec3A::from(self.origin).abs().cmple(bound)
+            & Vec3A::from(self.direction).abs().cmple(bound);
+        within.all() & !self.t_near.is_nan() & !self.t_far.is_nan()
     }
 }
 

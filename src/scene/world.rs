@@ -234,14 +234,12 @@ impl Scene {
 
     /// The closest surface along `ray` (whose direction must be unit length).
     pub fn intersect(&self, ray: &Ray) -> Option<SurfaceHit> {
-        timing::record(ray, false);
-        let hit = timing::time(Kind::ClosestHit, || self.accel.intersect(ray));
+        let hit = timing::trace(Kind::ClosestHit, ray, || self.accel.intersect(ray));
         hit.map(|hit| self.surface_hit(ray, &hit))
     }
 
     pub fn occluded(&self, ray: &Ray) -> bool {
-        timing::record(ray, true);
-        timing::time(Kind::Occlusion, || self.accel.occluded(ray))
+        timing::trace(Kind::Occlusion, ray, || self.accel.occluded(ray))
     }
 
     /// Turns an Embree hit of `ray` into the surface it hit.
