@@ -18,7 +18,7 @@
 //!   quality — hits checked equal, then the three interleaved, best of
 //!   `OVCM_TRAVERSAL_ROUNDS`; big-mesh at its full million triangles unless
 //!   `OVCM_GENERATED_TRIANGLES` says otherwise. `cargo bench --bench traversal -- "build
-//!   quality"` runs only this.
+//!   quality"` skips the Criterion groups (the interleaved tables always run).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use glam::{Vec2, Vec3};

@@ -111,7 +111,7 @@ impl BuildQuality {
     /// (surface-area cost 6.0 on cornell-box against the two-level BVH's 3.3), so every ray
     /// tests most triangles; split by mesh, a ray tests few. On one large mesh the two are
     /// the same tree. Measured (`cargo bench --bench traversal -- "build quality"`, and
-    /// callgrind): 10–32 % fewer instructions per ray on cornell-box and SmallVCM's scenes,
+    /// callgrind): 12–30 % fewer instructions per ray on cornell-box and SmallVCM's scenes,
     /// equal on big-mesh, every hit the same.
     pub const DEFAULT: BuildQuality = BuildQuality::Low;
 }
