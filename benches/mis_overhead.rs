@@ -22,16 +22,17 @@
 //! to quote (the minimum is the least disturbed by other load). `scripts/bench-overhead.sh`
 //! gives the same ratios in callgrind instructions (repeatable).
 //!
-//! Memory: every algorithm stores the same `LightVertex` record per light vertex (OVCM's
-//! cached footprints and prefix sums are fields of it that VCM leaves unused); the bench prints
-//! its size and `memory::estimate` per algorithm, where VCM* adds its density grid.
+//! Memory: every algorithm stores a `LightVertex` record per light vertex; OVCM and VCM* keep a
+//! `SubPathDensities` record beside each (their cached footprints and prefix sums), which VCM
+//! does not allocate; the bench prints both sizes and `memory::estimate` per algorithm, where
+//! VCM* adds its density grid.
 //!
 //! Run: `cargo bench --bench mis_overhead` (a few minutes); `-- --quick` for a smoke run;
 //! `OVCM_MIS_ROUNDS=N` sets the interleaved rounds (default 30), `OVCM_MIS_SIZE=S` the image.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use ovcm::embree::Device;
-use ovcm::integrator::vcm::LightVertex;
+use ovcm::integrator::vcm::{LightVertex, SubPathDensities};
 use ovcm::integrator::{self, Algorithm, Integrator, RayCounts};
 use ovcm::memory;
 use ovcm::render::{self, Budget, RenderSettings};
@@ -133,8 +134,8 @@ fn prepare(device: &Device, scene: &Scene, pool: &rayon::ThreadPool) -> Vec<Prep
         })
         .collect();
     eprintln!(
-        "{} {}², max depth {}: rays/iteration {} (shadow rays {}: {}); LightVertex {} bytes, the \
-         same record for all; memory estimate: {}",
+        "{} {}², max depth {}: rays/iteration {} (shadow rays {}: {}); LightVertex {} bytes, \
+         + SubPathDensities {} bytes for OVCM and VCM*; memory estimate: {}",
         scene.name,
         size(),
         scene.max_depth,
@@ -142,6 +143,7 @@ fn prepare(device: &Device, scene: &Scene, pool: &rayon::ThreadPool) -> Vec<Prep
         VARIANTS.map(|v| v.0).join("/"),
         rays.iter().map(|r| r.shadow.to_string()).collect::<Vec<_>>().join("/"),
         std::mem::size_of::<LightVertex>(),
+        std::mem::size_of::<SubPathDensities>(),
         memory.join(", ")
     );
     prepared
@@ -220,8 +222,7 @@ fn interleaved_ratios(_: &mut Criterion) {
     }
     println!(
         "(the chapter's claim: ovcm/vcm within 1.003–1.03; ovcm-full is OVCM through the \
-         full-path evaluator; the memory per light vertex is the same, see the LightVertex \
-         lines above)"
+         full-path evaluator; the memory per light vertex: see the LightVertex lines above)"
     );
 }
 

@@ -33,7 +33,7 @@
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
 use glam::Vec3;
 use ovcm::embree::Device;
-use ovcm::integrator::vcm::{LightVertex, SubPathDensities, VcmSettings};
+use ovcm::integrator::vcm::{LightVertex, VcmSettings};
 use ovcm::mis::vcm_sums::PartialSums;
 use ovcm::photon::{within_radius, HashGrid, KdTree};
 use ovcm::scene::Scene;
@@ -70,10 +70,10 @@ fn light_vertex(v: &common::PathVertex, index: usize) -> LightVertex {
         wo: v.wo,
         throughput: v.throughput,
         path_length: 1,
+        delta: false,
         sums: PartialSums::default(),
-        densities: SubPathDensities::default(),
-        index: index as u32,
-        path: v.path,
+        // The photon's index, by which the checks compare result sets.
+        path: index as u32,
     }
 }
 
@@ -161,14 +161,14 @@ fn verify(
                 .photons
                 .iter()
                 .filter(|p| within_radius(p.position, c, r2))
-                .map(|p| p.index)
+                .map(|p| p.path)
                 .collect();
             let brute = sorted(brute);
             let mut ours = Vec::new();
-            tree.for_each_within(c, r, |p| ours.push(p.index));
+            tree.for_each_within(c, r, |p| ours.push(p.path));
             assert_eq!(sorted(ours), brute, "{}: kd-tree differs at {c} r {r}", s.name);
             let mut ours = Vec::new();
-            grid.for_each_within(c, r, |p| ours.push(p.index));
+            grid.for_each_within(c, r, |p| ours.push(p.path));
             assert_eq!(sorted(ours), brute, "{}: hash grid differs at {c} r {r}", s.name);
             found += brute.len();
 

@@ -4,11 +4,13 @@
 //!
 //! The estimate is an upper bound on the large buffers: the film, the per-iteration buffers of
 //! the render loop, the light sub-path vertices of the bidirectional algorithms (assumed to
-//! reach the maximum depth: light paths × max depth vertices), the copies the photon map's
-//! build makes, and the scene's acceleration structure. Small, fixed allocations are ignored.
+//! reach the maximum depth: light paths × max depth vertices, in one store; the split and
+//! general evaluators keep each vertex's MIS densities beside it), the photon map (references
+//! into that store), and the scene's acceleration structure. Small, fixed allocations are
+//! ignored.
 
-use crate::integrator::vcm::LightVertex;
-use crate::integrator::Algorithm;
+use crate::integrator::vcm::{LightPathInfo, LightVertex, SubPathDensities, VertexRef};
+use crate::integrator::{self, Algorithm};
 use crate::settings::RenderSettings;
 use crate::spectrum::Rgb;
 use glam::DVec3;
@@ -24,12 +26,9 @@ const LOOP_PER_PIXEL: u64 = 2 * size_of::<Rgb>() as u64;
 const OUTPUT_PER_PIXEL: u64 = 2 * size_of::<Rgb>() as u64 + 3;
 /// With sum layers: nine `f32` high/low pairs and a `u32` count per pixel.
 const SUM_LAYERS_PER_PIXEL: u64 = 19 * 4;
-/// Copies of the light vertices alive at once: the traced chunks and their concatenation;
-/// merging algorithms add the photon map's input copy and its tree-ordered copy.
-const VERTEX_COPIES: u64 = 2;
-const VERTEX_COPIES_MERGING: u64 = 4;
-/// The kd-tree's per-photon node (16 bytes) and build scratch (17 bytes).
-const KD_TREE_PER_PHOTON: u64 = 33;
+/// The photon map per photon: its reference in the build input and in tree order, the
+/// kd-tree's node (position and split axis, 16 bytes) and its build scratch (the axis, 1 byte).
+const KD_TREE_PER_PHOTON: u64 = 2 * size_of::<VertexRef>() as u64 + 16 + 1;
 /// A light-tracing splat recorded by a chunk: pixel index and value.
 const SPLAT_RECORD: u64 = (size_of::<u32>() + size_of::<Rgb>()) as u64;
 /// Embree's BVH and the per-triangle light records, per triangle (a generous average).
@@ -72,6 +71,13 @@ fn light_vertex_use(algorithm: Algorithm) -> (bool, bool) {
     }
 }
 
+/// Bytes per stored light vertex: the record, and with the split or general evaluator the MIS
+/// densities kept beside it.
+fn light_vertex_bytes(settings: &RenderSettings) -> u64 {
+    let densities = integrator::weighting(settings).walks_sub_paths();
+    (size_of::<LightVertex>() + if densities { size_of::<SubPathDensities>() } else { 0 }) as u64
+}
+
 /// The memory a render with `settings` of a scene with `triangles` triangles needs;
 /// `sum_layers`: the EXR also gets the sum layers of a slice.
 pub fn estimate(settings: &RenderSettings, triangles: usize, sum_layers: bool) -> MemoryEstimate {
@@ -87,12 +93,10 @@ pub fn estimate(settings: &RenderSettings, triangles: usize, sum_layers: bool) -
     if vertices {
         let paths = settings.light_paths.map_or(pixels, |n| n as u64);
         let count = paths.saturating_mul(u64::from(settings.max_depth));
-        let vertex = size_of::<LightVertex>() as u64;
-        let copies = if merging { VERTEX_COPIES_MERGING } else { VERTEX_COPIES };
-        parts.push(("light vertices", count.saturating_mul(vertex * copies)));
+        parts.push(("light vertices", count.saturating_mul(light_vertex_bytes(settings))));
         parts.push((
             "light paths",
-            paths.saturating_mul(2 * size_of::<u32>() as u64).saturating_add(
+            paths.saturating_mul(size_of::<LightPathInfo>() as u64).saturating_add(
                 // Splat records (at most one per vertex) and the splat image.
                 count.saturating_mul(SPLAT_RECORD).saturating_add(per_pixel(12)),
             ),
@@ -307,8 +311,22 @@ mod tests {
         let mut vcm = RenderSettings { algorithm: Algorithm::Vcm, ..pt.clone() };
         vcm.max_depth = 10;
         let v = estimate(&vcm, 0, false);
-        let vertices = v.parts.iter().find(|(n, _)| *n == "light vertices").unwrap().1;
-        assert_eq!(vertices, 1_000_000 * 10 * size_of::<LightVertex>() as u64 * 4);
+        let part =
+            |e: &MemoryEstimate, name: &str| e.parts.iter().find(|(n, _)| *n == name).unwrap().1;
+        // The record sizes docs/results.md §6 states.
+        assert_eq!((size_of::<LightVertex>(), size_of::<SubPathDensities>()), (88, 60));
+        // One store of light vertices; the photon map holds references into it.
+        assert_eq!(part(&v, "light vertices"), 1_000_000 * 10 * size_of::<LightVertex>() as u64);
+        assert_eq!(part(&v, "photon map"), 1_000_000 * 10 * 33);
+        // OVCM's split evaluator keeps each vertex's densities beside it; BPT builds no map.
+        let ovcm = RenderSettings { algorithm: Algorithm::Ovcm, ..vcm.clone() };
+        let densities = size_of::<LightVertex>() + size_of::<SubPathDensities>();
+        assert_eq!(
+            part(&estimate(&ovcm, 0, false), "light vertices"),
+            10_000_000 * densities as u64
+        );
+        let bpt = RenderSettings { algorithm: Algorithm::Bpt, ..vcm.clone() };
+        assert!(!estimate(&bpt, 0, false).parts.iter().any(|(n, _)| *n == "photon map"));
         // Light tracing splats its sub-paths as it traces them and keeps no vertices.
         let lt = RenderSettings { algorithm: Algorithm::Lt, ..vcm.clone() };
         assert!(!estimate(&lt, 0, false).parts.iter().any(|(n, _)| *n == "light vertices"));

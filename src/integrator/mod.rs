@@ -121,6 +121,23 @@ pub fn build(settings: &RenderSettings, scene: &Scene) -> Box<dyn Integrator> {
             path_length: settings.path_length,
         });
     };
+    let vcm_settings = vcm::VcmSettings {
+        mode,
+        weighting: weighting(settings),
+        max_depth: settings.max_depth,
+        light_paths: settings.light_paths,
+        radius_factor: settings.radius,
+        radius_alpha: settings.radius_alpha,
+        technique: settings.technique,
+        path_length: settings.path_length,
+        connection_packets: settings.connection_packets,
+    };
+    Box::new(vcm::Vcm::new(vcm_settings, scene))
+}
+
+/// How the bidirectional engine weighs the techniques of `settings.algorithm` (the
+/// constant-cost VCM weights for a combination [`check`] refuses).
+pub fn weighting(settings: &RenderSettings) -> vcm::Weighting {
     let weighting = match settings.algorithm {
         Algorithm::Ovcm => {
             let (c, epsilon) = (settings.ovcm_c, settings.ovcm_epsilon);
@@ -140,19 +157,11 @@ pub fn build(settings: &RenderSettings, scene: &Scene) -> Box<dyn Integrator> {
         Algorithm::Vcm | Algorithm::Bpt if settings.general_mis => vcm::Weighting::GeneralVcm,
         _ => vcm::Weighting::Fast,
     };
-    let weighting = if check(settings).is_ok() { weighting } else { vcm::Weighting::Fast };
-    let vcm_settings = vcm::VcmSettings {
-        mode,
-        weighting,
-        max_depth: settings.max_depth,
-        light_paths: settings.light_paths,
-        radius_factor: settings.radius,
-        radius_alpha: settings.radius_alpha,
-        technique: settings.technique,
-        path_length: settings.path_length,
-        connection_packets: settings.connection_packets,
-    };
-    Box::new(vcm::Vcm::new(vcm_settings, scene))
+    if check(settings).is_ok() {
+        weighting
+    } else {
+        vcm::Weighting::Fast
+    }
 }
 
 impl Algorithm {

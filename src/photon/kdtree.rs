@@ -20,16 +20,19 @@
 //!   query touches one 16-byte record per visited item (four per cache line) instead of a
 //!   whole photon, and reads the payload only of the items it returns.
 //!
-//! That is 16 bytes per item on top of the items, with no per-node allocation (plus 17 bytes
+//! That is 16 bytes per item on top of the items, with no per-node allocation (plus 1 byte
 //! per item of build scratch kept for the next rebuild). Every subtree is a contiguous range,
 //! so the bottom levels of a query — most of its work — scan consecutive memory, and items
-//! close in space are close in storage.
+//! close in space are close in storage. The items need not hold their position: with
+//! [`KdTree::build_with`] they can be small references into the caller's own store (the
+//! renderer's photons are 8-byte references to its light vertices).
 //!
 //! # Build
 //!
 //! Median splits with `select_nth_unstable_by` along the axis of largest extent of the range's
-//! items, O(n log n) overall, on 16-byte (position, index) keys rather than on the items; the
-//! two halves of every range of at least [`PARALLEL_MIN`] keys are built with `rayon::join`.
+//! items, O(n log n) overall, on the 16-byte nodes themselves (position, and the index of the
+//! item in the build input until the split axis replaces it), rather than on the items; the
+//! two halves of every range of at least [`PARALLEL_MIN`] nodes are built with `rayon::join`.
 //! The items are then cloned into tree order in one parallel O(n) gather. The build is
 //! deterministic: the layout does not depend on the number of threads.
 //!
@@ -52,19 +55,13 @@ pub const PARALLEL_MIN: usize = 1 << 12;
 /// level.
 const STACK_DEPTH: usize = usize::BITS as usize;
 
-/// A stored position and, at an internal node, its split axis: what a traversal reads.
+/// A stored position and, at an internal node, its split axis: what a traversal reads. While
+/// the tree is built, `tag` holds the index of the node's item in the build input instead.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 struct Node {
     p: [f32; 3],
-    axis: u32,
-}
-
-/// A position and the index of its item in the build input: what the build sorts.
-#[derive(Clone, Copy, Debug)]
-struct Key {
-    p: [f32; 3],
-    index: u32,
+    tag: u32,
 }
 
 /// An implicit median-split kd-tree over `T` (see the [module docs](self) for the layout).
@@ -72,14 +69,13 @@ struct Key {
 pub struct KdTree<T> {
     items: Vec<T>,
     nodes: Vec<Node>,
-    /// Build scratch kept so that rebuilding does not allocate.
-    keys: Vec<Key>,
+    /// Build scratch (the split axes) kept so that rebuilding does not allocate.
     axes: Vec<u8>,
 }
 
 impl<T> Default for KdTree<T> {
     fn default() -> Self {
-        KdTree { items: Vec::new(), nodes: Vec::new(), keys: Vec::new(), axes: Vec::new() }
+        KdTree { items: Vec::new(), nodes: Vec::new(), axes: Vec::new() }
     }
 }
 
@@ -111,31 +107,46 @@ impl<T: Positioned + Clone + Send + Sync> KdTree<T> {
     /// # Panics
     /// If `items` holds more than `u32::MAX` items.
     pub fn build_into(&mut self, items: &mut Vec<T>) {
+        self.build_with(items, T::position);
+    }
+}
+
+impl<T: Clone + Send + Sync> KdTree<T> {
+    /// [`build_into`](KdTree::build_into) for items that do not carry their position:
+    /// `position` gives it (for references into a store of the caller's).
+    ///
+    /// # Panics
+    /// If `items` holds more than `u32::MAX` items.
+    pub fn build_with(&mut self, items: &mut Vec<T>, position: impl Fn(&T) -> Vec3 + Sync) {
         let n = items.len();
         assert!(u32::try_from(n).is_ok(), "KdTree holds at most u32::MAX items, got {n}");
         map_into(
             items,
-            |i, item| Key { p: item.position().to_array(), index: i as u32 },
-            &mut self.keys,
+            |i, item| Node { p: position(item).to_array(), tag: i as u32 },
+            &mut self.nodes,
         );
-        let finite = |k: &Key| k.p.iter().all(|c| c.is_finite());
-        if !all(&self.keys, finite) {
-            self.keys.retain(finite);
+        let finite = |k: &Node| k.p.iter().all(|c| c.is_finite());
+        if !all(&self.nodes, finite) {
+            self.nodes.retain(finite);
         }
 
         self.axes.clear();
-        self.axes.resize(self.keys.len(), 0);
-        build_range(&mut self.keys, &mut self.axes);
+        self.axes.resize(self.nodes.len(), 0);
+        build_range(&mut self.nodes, &mut self.axes);
 
-        let axes = &self.axes;
-        map_into(&self.keys, |i, k| Node { p: k.p, axis: u32::from(axes[i]) }, &mut self.nodes);
-        gather_into(items, &self.keys, |k| k.index as usize, &mut self.items);
+        gather_into(items, &self.nodes, |k| k.tag as usize, &mut self.items);
         items.clear();
+        let axes = &self.axes;
+        if self.nodes.len() >= PARALLEL_MIN {
+            self.nodes.par_iter_mut().zip(axes).for_each(|(node, &a)| node.tag = u32::from(a));
+        } else {
+            self.nodes.iter_mut().zip(axes).for_each(|(node, &a)| node.tag = u32::from(a));
+        }
     }
 }
 
 /// Whether `pred` holds for every key (in parallel for large inputs).
-fn all(keys: &[Key], pred: impl Fn(&Key) -> bool + Sync + Send) -> bool {
+fn all(keys: &[Node], pred: impl Fn(&Node) -> bool + Sync + Send) -> bool {
     if keys.len() >= PARALLEL_MIN {
         keys.par_iter().all(pred)
     } else {
@@ -188,7 +199,7 @@ impl<T> KdTree<T> {
             if within_radius_a(p, c, r2) {
                 f(&self.items[mid]);
             }
-            let axis = (node.axis as usize).min(2);
+            let axis = (node.tag as usize).min(2);
             // Signed distance from the split plane; the far side's items are at least |d| away
             // along this axis, hence (squared, in f32, monotonically) at least d² away in all.
             let d = c_axes[axis] - node.p[axis];
@@ -213,7 +224,7 @@ impl<T> KdTree<T> {
 /// Splits `keys` at its median along its widest axis, records the axis, and recurses into the
 /// halves (in parallel for large ranges). `axes` is the slice of the axis array at the same
 /// positions.
-fn build_range(keys: &mut [Key], axes: &mut [u8]) {
+fn build_range(keys: &mut [Node], axes: &mut [u8]) {
     let n = keys.len();
     if n <= LEAF_SIZE {
         return;
@@ -239,7 +250,7 @@ fn build_range(keys: &mut [Key], axes: &mut [u8]) {
 }
 
 /// The axis along which the keys' bounding box is largest (ties: the lowest axis).
-fn widest_axis(keys: &[Key]) -> usize {
+fn widest_axis(keys: &[Node]) -> usize {
     let mut lo = Vec3A::splat(f32::INFINITY);
     let mut hi = Vec3A::splat(f32::NEG_INFINITY);
     for k in keys {
@@ -386,6 +397,26 @@ mod tests {
             found.sort_unstable();
             assert_eq!(found, brute_force(items, center, radius));
         }
+    }
+
+    #[test]
+    fn builds_over_references_into_a_store() {
+        let store = with_non_finite(uniform_items(20_000, 61), 61);
+        let mut refs: Vec<u32> = (0..store.len() as u32).collect();
+        let mut tree = KdTree::default();
+        tree.build_with(&mut refs, |&i| store[i as usize].p);
+        assert!(refs.is_empty());
+        let finite = finite_items(&store);
+        for (center, radius) in queries_for(&store, 62) {
+            let mut found = Vec::new();
+            tree.for_each_within(center, radius, |&i| found.push(store[i as usize].id));
+            found.sort_unstable();
+            assert_eq!(found, brute_force(&finite, center, radius));
+        }
+        // The very layout of a tree over the items themselves.
+        let by_value = KdTree::build(store.clone());
+        let ids: Vec<u32> = tree.items().iter().map(|&i| store[i as usize].id).collect();
+        assert_eq!(ids, by_value.items().iter().map(|it| it.id).collect::<Vec<_>>());
     }
 
     #[test]

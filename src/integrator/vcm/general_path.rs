@@ -35,10 +35,10 @@ impl GeneralPath {
 
     /// Appends a light sub-path, `light` running from its source to the vertex joined to the
     /// view side; the joined vertex's distance to its full-path predecessor is set later.
-    pub(super) fn append_light(&mut self, light: &[LightVertex], info: &LightPathInfo) {
+    pub(super) fn append_light(&mut self, light: &[SubPathDensities], info: &LightPathInfo) {
         for m in (0..light.len()).rev() {
-            let distance = light.get(m + 1).map_or(0.0, |next| next.densities.distance_prev);
-            self.path.vertices.push(light[m].densities.as_light_vertex(distance));
+            let distance = light.get(m + 1).map_or(0.0, |next| next.distance_prev);
+            self.path.vertices.push(light[m].as_light_vertex(distance));
         }
         self.set_light(info.light_area, info.selection, info.hittable, info.at_infinity);
     }
@@ -179,14 +179,14 @@ impl GeneralPath {
     pub(super) fn connection(
         &mut self,
         view: &[SubPathDensities],
-        light: &[LightVertex],
+        light: &[SubPathDensities],
         info: &LightPathInfo,
         link: &Link,
     ) {
         self.start_view(view);
         self.append_light(light, info);
         let s = view.len();
-        let joined = light[light.len() - 1].densities;
+        let joined = light[light.len() - 1];
         self.path.vertices[s].distance_prev = link.distance;
         self.set_camera_side(s, link.camera_fwd_w, link.camera_fwd_a);
         if light.len() >= 2 {
@@ -203,7 +203,7 @@ impl GeneralPath {
     /// s = 1: the last vertex of `light` connected to the camera.
     pub(super) fn light_tracing(
         &mut self,
-        light: &[LightVertex],
+        light: &[SubPathDensities],
         info: &LightPathInfo,
         camera_pdf_a: f32,
         pixel_pdf_w: f32,
@@ -216,7 +216,7 @@ impl GeneralPath {
         self.path.vertices[1].distance_prev = distance;
         self.set_camera_side(1, pixel_pdf_w, camera_pdf_a);
         if light.len() >= 2 {
-            let joined = light[light.len() - 1].densities;
+            let joined = light[light.len() - 1];
             let pdf_a = toward_source_area(light_rev_w, &joined, light.len() == 2, info);
             self.set_camera_side(2, light_rev_w, pdf_a);
         }
@@ -226,14 +226,14 @@ impl GeneralPath {
     pub(super) fn merge(
         &mut self,
         view: &[SubPathDensities],
-        light: &[LightVertex],
+        light: &[SubPathDensities],
         info: &LightPathInfo,
         camera_fwd_w: f32,
         camera_rev_w: f32,
     ) {
         self.start_view(view);
         let i = view.len() - 1;
-        let photon = light[light.len() - 1].densities;
+        let photon = light[light.len() - 1];
         // x_i is sampled by both sides: the photon's own density is x_i's light-side one.
         let v = &mut self.path.vertices[i];
         v.pdf_light_a = photon.own_a as f64;

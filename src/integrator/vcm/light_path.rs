@@ -3,28 +3,80 @@
 
 use super::*;
 
-/// Where light tracing puts its contributions: (pixel, value) pairs and the ray counts.
-pub(super) type Splats<'s> = (&'s mut Vec<(u32, Rgb)>, &'s mut RayCounts);
+/// Where light tracing puts its contributions: the chunk's splats and its ray counts.
+pub(super) type Splats<'s> = (&'s mut SplatBands, &'s mut RayCounts);
 
-/// What one chunk of light sub-paths produced.
+/// What one chunk of light sub-paths produced. The chunks are the iteration's store of light
+/// vertices: nothing is concatenated or copied after they are traced.
 #[derive(Default)]
 pub(super) struct LightChunk {
     pub(super) vertices: Vec<LightVertex>,
+    /// The vertices' MIS densities, index for index, when the split or the general evaluator
+    /// weighs (empty with the constant-cost weights, which do not read them).
+    pub(super) densities: Vec<SubPathDensities>,
     /// Vertex ranges relative to the chunk.
     pub(super) paths: Vec<LightPathInfo>,
-    pub(super) splats: Vec<(u32, Rgb)>,
+    pub(super) splats: SplatBands,
     pub(super) rays: RayCounts,
     /// The general evaluator's buffers, reused by the chunk's camera connections.
     pub(super) scratch: GeneralPath,
 }
 
+/// Bands of the image whose splats are summed in parallel.
+const SPLAT_BANDS: usize = 16;
+
+/// Light tracing's contributions of one chunk, as (pixel, value), by band of the image (a
+/// range of pixel indices): the bands are then summed in parallel, and each pixel still adds
+/// its contributions in chunk order and, within a chunk, in the order they were made — the
+/// order of one serial pass over the chunks, whatever the number of threads.
+#[derive(Default)]
+pub(super) struct SplatBands {
+    bands: Vec<Vec<(u32, Rgb)>>,
+    band_pixels: u32,
+}
+
+/// The number of pixels of a splat band of an image of `pixels` pixels.
+fn band_pixels(pixels: usize) -> usize {
+    pixels.div_ceil(SPLAT_BANDS).max(1)
+}
+
+impl SplatBands {
+    /// Empties the bands (keeping their allocations) for an image of `pixels` pixels.
+    pub(super) fn reset(&mut self, pixels: usize) {
+        self.bands.resize_with(SPLAT_BANDS, Vec::new);
+        self.bands.iter_mut().for_each(Vec::clear);
+        self.band_pixels = band_pixels(pixels) as u32;
+    }
+
+    fn push(&mut self, pixel: u32, value: Rgb) {
+        self.bands[(pixel / self.band_pixels) as usize].push((pixel, value));
+    }
+}
+
+/// Adds the splats of `chunks` (each [`SplatBands::reset`] for this image) into `image`, the
+/// bands in parallel.
+pub(super) fn add_splats(chunks: &[LightChunk], image: &mut [Rgb]) {
+    let band = band_pixels(image.len());
+    image.par_chunks_mut(band).enumerate().for_each(|(b, pixels)| {
+        let first = (b * band) as u32;
+        for chunk in chunks {
+            for &(pixel, value) in &chunk.splats.bands[b] {
+                pixels[(pixel - first) as usize] += value;
+            }
+        }
+    });
+}
+
 impl VcmPass<'_> {
-    /// Starts a light sub-path [tech. rep. (31)-(33)], traces it, and stores its vertices.
+    /// Starts a light sub-path [tech. rep. (31)-(33)], traces it, and stores its vertices,
+    /// and with `keep_densities` their densities (which the split and general evaluators
+    /// walk).
     pub(super) fn trace_light_path(
         &self,
         sampler: &mut Sampler,
         path: u32,
         out: &mut LightChunk,
+        keep_densities: bool,
     ) -> LightPathInfo {
         let engine = self.engine;
         let split = self.split();
@@ -87,17 +139,19 @@ impl VcmPass<'_> {
             wo: emission.direction,
             throughput: Rgb::ONE / (pick * emission.pdf_pos_a),
             path_length: 0,
+            delta: false,
             sums: state.sums,
-            densities: SubPathDensities {
+            path,
+        };
+        let start = out.densities.len();
+        if keep_densities {
+            out.vertices.push(source);
+            out.densities.push(SubPathDensities {
                 own_a: direct_pdf_a,
                 footprint: Footprint::start(info.light_area),
                 ..SubPathDensities::default()
-            },
-            index: 0,
-            path,
-        };
-        let start = out.vertices.len();
-        out.vertices.push(source);
+            });
+        }
 
         // Light tracing alone also sees emitters directly (s = 1, t = 1), which the other
         // modes leave to view sub-paths hitting the light.
@@ -131,13 +185,7 @@ impl VcmPass<'_> {
 
             let material = &self.scene.materials[hit.material as usize];
             let bsdf = Bsdf::new(material, hit.shading_normal, hit.geometric_normal);
-            let own_a = if per_area {
-                state.pending_pdf_w * cos_fix / (hit.distance * hit.distance)
-            } else {
-                // A parallel beam from the disk: the disk's density projected on the surface.
-                emission.pdf_pos_a * cos_fix
-            };
-            let mut vertex = LightVertex {
+            let vertex = LightVertex {
                 position: hit.point,
                 shading_normal: hit.shading_normal,
                 geometric_normal: hit.geometric_normal,
@@ -145,41 +193,53 @@ impl VcmPass<'_> {
                 wo,
                 throughput: state.throughput,
                 path_length: state.path_length,
+                delta: bsdf.is_delta(),
                 sums: state.sums,
-                densities: SubPathDensities {
+                path,
+            };
+            if keep_densities {
+                let own_a = if per_area {
+                    state.pending_pdf_w * cos_fix / (hit.distance * hit.distance)
+                } else {
+                    // A parallel beam from the disk: the disk's density projected on the
+                    // surface.
+                    emission.pdf_pos_a * cos_fix
+                };
+                let mut densities = SubPathDensities {
                     own_w: state.pending_pdf_w,
                     own_a,
                     rev_w: 0.0,
                     rev_a: 0.0,
                     distance_prev: hit.distance,
                     cos_prev: state.pending_cos,
-                    delta: bsdf.is_delta(),
+                    delta: vertex.delta,
                     photon_density: 0.0, // set once the iteration's photons are counted
                     ..SubPathDensities::default()  // the footprint follows
-                },
-                index: 0, // set when the chunks are joined
-                path,
-            };
-            if let Some(epsilon) = split.map(|split| split.epsilon) {
-                let previous = &out.vertices[out.vertices.len() - 1].densities;
-                let densities = &mut vertex.densities;
-                if per_area {
-                    densities.grow_footprint(previous, epsilon);
-                } else {
-                    // A parallel beam from a distant light's disk keeps the disk's width.
-                    let pdf = Some(densities.own_w);
-                    densities.footprint = previous.footprint.extend_parallel(pdf, epsilon);
+                };
+                if let Some(epsilon) = split.map(|split| split.epsilon) {
+                    let previous = &out.densities[out.densities.len() - 1];
+                    if per_area {
+                        densities.grow_footprint(previous, epsilon);
+                    } else {
+                        // A parallel beam from a distant light's disk keeps the disk's width.
+                        let pdf = Some(densities.own_w);
+                        densities.footprint = previous.footprint.extend_parallel(pdf, epsilon);
+                    }
                 }
+                out.densities.push(densities);
+                out.vertices.push(vertex);
+            } else if vertex.connectable() {
+                out.vertices.push(vertex);
             }
-            out.vertices.push(vertex);
-            if !bsdf.is_delta()
+            if !vertex.delta
                 && (engine.use_vc || engine.light_trace_only)
                 && state.path_length < engine.settings.max_depth
                 && self.keeps(1, state.path_length + 1)
             {
                 let splat = (&mut out.splats, &mut out.rays);
-                let path = &out.vertices[start..];
-                self.splat_vertex_to_camera(path, &info, &bsdf, splat, &mut out.scratch);
+                let path = &out.densities[start..];
+                let scratch = &mut out.scratch;
+                self.splat_vertex_to_camera(&vertex, path, &info, &bsdf, splat, scratch);
             }
             if state.path_length + 2 > engine.settings.max_depth {
                 break;
@@ -189,37 +249,40 @@ impl VcmPass<'_> {
             else {
                 break;
             };
-            // The predecessor's density as the camera side would sample it from here.
-            // A distant light's source is a direction: its density stays per solid angle.
-            let n = out.vertices.len();
-            let here = out.vertices[n - 1].densities;
-            let previous = &mut out.vertices[n - 2].densities;
-            let rev_a = toward_source_area(rev_w, &here, n - 2 == start, &info);
-            previous.set_reverse(rev_w, rev_a);
-            if let Some(split) = split {
-                let epsilon = split.epsilon;
-                let rule = split.light_rule(info.hittable);
-                let m = n - 2 - start;
-                let (before, rest) = out.vertices.split_at_mut(n - 2);
-                let earlier = (m >= 1).then(|| &before[n - 3].densities);
-                rule.close(&mut rest[0].densities, earlier, m, epsilon);
+            if keep_densities {
+                // The predecessor's density as the camera side would sample it from here.
+                // A distant light's source is a direction: its density stays per solid angle.
+                let n = out.densities.len();
+                let here = out.densities[n - 1];
+                let previous = &mut out.densities[n - 2];
+                let rev_a = toward_source_area(rev_w, &here, n - 2 == start, &info);
+                previous.set_reverse(rev_w, rev_a);
+                if let Some(split) = split {
+                    let epsilon = split.epsilon;
+                    let rule = split.light_rule(info.hittable);
+                    let m = n - 2 - start;
+                    let (before, rest) = out.densities.split_at_mut(n - 2);
+                    let earlier = (m >= 1).then(|| &before[n - 3]);
+                    rule.close(&mut rest[0], earlier, m, epsilon);
+                }
             }
             ray = next;
         }
         info
     }
 
-    /// Connects the last vertex of `path` (a light sub-path from its source) to the camera
-    /// (s = 1) [tech. rep. (46)-(47)].
+    /// Connects light vertex `v`, the end of a light sub-path whose densities from its source
+    /// are `path` (empty with the constant-cost weights), to the camera (s = 1)
+    /// [tech. rep. (46)-(47)].
     pub(super) fn splat_vertex_to_camera(
         &self,
-        path: &[LightVertex],
+        v: &LightVertex,
+        path: &[SubPathDensities],
         info: &LightPathInfo,
         bsdf: &Bsdf,
         out: Splats,
         scratch: &mut GeneralPath,
     ) {
-        let Some(v) = path.last() else { return };
         let to_camera = (self.camera.position - v.position).normalize_or_zero();
         let eval = bsdf.eval(v.wo, to_camera, TransportMode::Importance);
         if eval.f == Rgb::ZERO {
@@ -227,15 +290,8 @@ impl VcmPass<'_> {
         }
         let mut weight = |camera_pdf_a: f32, pixel_pdf_w: f32, distance: f32| {
             let rev_w = eval.pdf_w_rev;
-            self.light_tracing_weight(
-                path,
-                info,
-                camera_pdf_a,
-                pixel_pdf_w,
-                distance,
-                rev_w,
-                scratch,
-            )
+            let joined = LightEnd { vertex: v, path, info };
+            self.light_tracing_weight(&joined, camera_pdf_a, pixel_pdf_w, distance, rev_w, scratch)
         };
         self.splat_to_camera(v, eval.f, Some(&mut weight), out);
     }
@@ -288,7 +344,7 @@ impl VcmPass<'_> {
         }
         let (x, y) = (raster.x as u32, raster.y as u32);
         if x < camera.width && y < camera.height {
-            splats.push((y * camera.width + x, contribution));
+            splats.push(y * camera.width + x, contribution);
         }
     }
 }

@@ -59,7 +59,7 @@ use shadow_batch::*;
 use split::SplitWeights;
 use techniques::*;
 use vertex::*;
-pub use vertex::{LightVertex, SubPathDensities};
+pub use vertex::{LightPathInfo, LightVertex, SubPathDensities, VertexRef};
 use view_path::*;
 use weights::*;
 
@@ -131,6 +131,15 @@ pub enum Weighting {
     OvcmCorr { c: f32, epsilon: f32, tan_angle: f32 },
 }
 
+impl Weighting {
+    /// Whether the split or the general evaluator weighs, walking the stored MIS densities of
+    /// whole sub-paths (`SubPathDensities`, then kept for every light vertex); the
+    /// constant-cost weights read the partial sums of the joined vertices alone.
+    pub fn walks_sub_paths(self) -> bool {
+        self != Weighting::Fast
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VcmSettings {
     pub mode: Mode,
@@ -188,11 +197,9 @@ pub struct Vcm {
 /// An iteration's buffers (their contents are the pass's; their allocations outlive it).
 #[derive(Default)]
 struct Buffers {
-    light_vertices: Vec<LightVertex>,
-    paths: Vec<LightPathInfo>,
     chunks: Vec<LightChunk>,
-    photons: Vec<LightVertex>,
-    tree: KdTree<LightVertex>,
+    photons: Vec<VertexRef>,
+    tree: KdTree<VertexRef>,
     splats: Vec<Rgb>,
 }
 
@@ -201,8 +208,9 @@ fn is_positive(x: f32) -> bool {
     x > 0.0
 }
 
-/// Light sub-paths are traced in chunks of this many, in parallel; results are concatenated
-/// in chunk order, so the vertex list does not depend on the number of threads.
+/// Light sub-paths are traced in chunks of this many, in parallel, each chunk storing its own
+/// (path `p` is in chunk `p / LIGHT_CHUNK`), so the store does not depend on the number of
+/// threads.
 const LIGHT_CHUNK: usize = 256;
 
 /// Per-iteration constants.
@@ -274,9 +282,19 @@ struct VcmPass<'a> {
     scene: &'a Scene,
     camera: &'a Camera,
     k: IterationConstants,
-    light_vertices: Vec<LightVertex>,
-    paths: Vec<LightPathInfo>,
-    photons: Option<KdTree<LightVertex>>,
+    /// The iteration's light sub-paths, by chunk: the one store of their vertices.
+    chunks: Vec<LightChunk>,
+    light_paths: usize,
+    /// What the light sub-paths were traced with.
+    seed: u64,
+    iteration: u32,
+    /// The store keeps the light vertices' densities (the split and general evaluators).
+    keep_densities: bool,
+    /// `--aov`'s copy of the light sub-paths with their densities, when the store has none
+    /// (traced again, the same paths, on the first probe).
+    probe_store: std::sync::OnceLock<Vec<LightChunk>>,
+    /// The photon map: references to the chunks' connectable vertices.
+    photons: Option<KdTree<VertexRef>>,
     splats: Option<Vec<Rgb>>,
     /// VCM*'s density, read-only during the camera pass.
     density: Option<std::sync::RwLockReadGuard<'a, PhotonDensity>>,
@@ -290,10 +308,7 @@ struct VcmPass<'a> {
 impl Drop for VcmPass<'_> {
     fn drop(&mut self) {
         let mut buffers = std::mem::take(&mut self.leftover);
-        buffers.light_vertices = std::mem::take(&mut self.light_vertices);
-        buffers.light_vertices.clear();
-        buffers.paths = std::mem::take(&mut self.paths);
-        buffers.paths.clear();
+        buffers.chunks = std::mem::take(&mut self.chunks);
         if let Some(tree) = self.photons.take() {
             buffers.tree = tree;
         }
@@ -326,99 +341,70 @@ impl Integrator for Vcm {
         let mut chunks = std::mem::take(&mut buffers.chunks);
         let chunk_count = light_path_count.div_ceil(LIGHT_CHUNK);
         chunks.resize_with(chunk_count, LightChunk::default);
-        let mut light_vertices = std::mem::take(&mut buffers.light_vertices);
-        let mut paths = std::mem::take(&mut buffers.paths);
-        light_vertices.clear();
-        paths.clear();
-        paths.reserve(light_path_count);
         let mut pass = VcmPass {
             engine: self,
             scene,
             camera,
             k,
-            light_vertices: Vec::new(),
-            paths: Vec::new(),
+            chunks: Vec::new(),
+            light_paths: light_path_count,
+            seed,
+            iteration,
+            keep_densities: self.settings.weighting.walks_sub_paths(),
+            probe_store: Default::default(),
             photons: None,
             splats: None,
             density: None,
             split: SplitWeights::for_pass(self, &k),
             leftover: Buffers::default(),
         };
-        chunks.par_iter_mut().enumerate().for_each(|(c, chunk)| {
-            chunk.vertices.clear();
-            chunk.paths.clear();
-            chunk.splats.clear();
-            chunk.rays = RayCounts::default();
-            let first = c * LIGHT_CHUNK;
-            for index in first..(first + LIGHT_CHUNK).min(light_path_count) {
-                let mut sampler = Sampler::new(seed, iteration as u64, Stream::Light, index as u64);
-                let start = chunk.vertices.len() as u32;
-                let mut info = pass.trace_light_path(&mut sampler, index as u32, chunk);
-                if self.light_trace_only {
-                    // Light tracing has splatted the path: nothing connects to or merges
-                    // with its vertices later, so they are not kept.
-                    chunk.vertices.truncate(start as usize);
-                }
-                info.start = start;
-                info.end = chunk.vertices.len() as u32;
-                chunk.paths.push(info);
-            }
-        });
-
-        let total: usize = chunks.iter().map(|c| c.vertices.len()).sum();
-        light_vertices.reserve(total);
-        let mut splat_image = (self.light_trace_only || self.use_vc).then(|| {
+        let keep_densities = pass.keep_densities;
+        chunks
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(c, chunk)| pass.trace_chunk(c, chunk, keep_densities));
+        for chunk in &chunks {
+            rays.add(&chunk.rays);
+        }
+        pass.splats = (self.light_trace_only || self.use_vc).then(|| {
             let mut image = std::mem::take(&mut buffers.splats);
             image.clear();
             image.resize(camera.pixel_count(), Rgb::ZERO);
+            add_splats(&chunks, &mut image);
             image
         });
-        for chunk in &chunks {
-            let offset = light_vertices.len() as u32;
-            light_vertices.extend(
-                chunk
-                    .vertices
-                    .iter()
-                    .enumerate()
-                    .map(|(i, v)| LightVertex { index: offset + i as u32, ..*v }),
-            );
-            paths.extend(chunk.paths.iter().map(|p| LightPathInfo {
-                start: p.start + offset,
-                end: p.end + offset,
-                ..*p
-            }));
-            rays.add(&chunk.rays);
-            if let Some(image) = splat_image.as_mut() {
-                for &(pixel, value) in &chunk.splats {
-                    image[pixel as usize] += value;
-                }
-            }
-        }
-        pass.light_vertices = light_vertices;
-        pass.paths = paths;
-        buffers.chunks = chunks;
-        pass.splats = splat_image;
+        pass.chunks = chunks;
         if let Some(density) = &self.density {
             // Count this iteration's photons, then give every light vertex its density.
             if let Ok(mut grid) = density.write() {
-                let photons = pass.light_vertices.iter().filter(|v| v.connectable());
-                grid.add_iteration(photons.map(|v| v.position));
-                pass.light_vertices.par_iter_mut().for_each(|v| {
-                    v.densities.photon_density = grid.density(v.position, v.geometric_normal);
+                let vertices = pass.chunks.iter().flat_map(|c| &c.vertices);
+                grid.add_iteration(vertices.filter(|v| v.connectable()).map(|v| v.position));
+                let (grid, split) = (&*grid, pass.split.as_ref());
+                pass.chunks.par_iter_mut().for_each(|chunk| {
+                    for (v, d) in chunk.vertices.iter().zip(&mut chunk.densities) {
+                        d.photon_density = grid.density(v.position, v.geometric_normal);
+                    }
+                    if let Some(split) = split {
+                        split.complete_light_paths(&mut chunk.densities, &chunk.paths);
+                    }
                 });
-                if let Some(split) = &pass.split {
-                    split.complete_light_paths(&mut pass.light_vertices, &pass.paths);
-                }
             }
             pass.density = density.read().ok();
         }
         if self.use_vm {
             let mut photons = std::mem::take(&mut buffers.photons);
-            photons.clear();
-            photons.extend(pass.light_vertices.iter().filter(|v| v.connectable()).copied());
-            profile::count_items(Kind::PhotonMapBuild, photons.len() as u64);
             let mut tree = std::mem::take(&mut buffers.tree);
-            profile::time(Kind::PhotonMapBuild, || tree.build_into(&mut photons));
+            let chunks = &pass.chunks;
+            profile::time(Kind::PhotonMapBuild, || {
+                photons.clear();
+                photons.par_extend(chunks.par_iter().enumerate().flat_map_iter(|(c, chunk)| {
+                    let connectable =
+                        chunk.vertices.iter().enumerate().filter(|(_, v)| v.connectable());
+                    connectable.map(move |(i, _)| VertexRef { chunk: c as u32, index: i as u32 })
+                }));
+                profile::count_items(Kind::PhotonMapBuild, photons.len() as u64);
+                tree.build_with(&mut photons, |r| pass_vertex(chunks, *r).position);
+            });
             pass.photons = Some(tree);
             buffers.photons = photons;
         }
@@ -427,7 +413,66 @@ impl Integrator for Vcm {
     }
 }
 
+/// The light vertex `r` refers to.
+fn pass_vertex(chunks: &[LightChunk], r: VertexRef) -> &LightVertex {
+    &chunks[r.chunk as usize].vertices[r.index as usize]
+}
+
 impl VcmPass<'_> {
+    /// Traces chunk `c` of the iteration's light sub-paths into `chunk`, with their densities
+    /// if `keep_densities`.
+    fn trace_chunk(&self, c: usize, chunk: &mut LightChunk, keep_densities: bool) {
+        chunk.vertices.clear();
+        chunk.densities.clear();
+        chunk.paths.clear();
+        chunk.splats.reset(self.camera.pixel_count());
+        chunk.rays = RayCounts::default();
+        let first = c * LIGHT_CHUNK;
+        for index in first..(first + LIGHT_CHUNK).min(self.light_paths) {
+            let stream = (self.iteration as u64, Stream::Light, index as u64);
+            let mut sampler = Sampler::new(self.seed, stream.0, stream.1, stream.2);
+            let start = chunk.vertices.len();
+            let mut info = self.trace_light_path(&mut sampler, index as u32, chunk, keep_densities);
+            if self.engine.light_trace_only {
+                // Light tracing has splatted the path: nothing connects to or merges with
+                // its vertices later, so they are not kept.
+                chunk.vertices.truncate(start);
+                chunk.densities.truncate(start);
+            }
+            info.start = start as u32;
+            info.end = chunk.vertices.len() as u32;
+            chunk.paths.push(info);
+        }
+    }
+
+    /// The number of light sub-paths of the iteration.
+    fn light_paths(&self) -> usize {
+        self.light_paths
+    }
+
+    /// Light sub-path `path`: its stored vertices, their densities (empty with the
+    /// constant-cost weights) and its source.
+    fn light_path(
+        &self,
+        path: usize,
+    ) -> Option<(&[LightVertex], &[SubPathDensities], &LightPathInfo)> {
+        let chunk = self.chunks.get(path / LIGHT_CHUNK)?;
+        let info = chunk.paths.get(path % LIGHT_CHUNK)?;
+        let range = info.start as usize..info.end as usize;
+        let densities = chunk.densities.get(range.clone()).unwrap_or_default();
+        Some((&chunk.vertices[range], densities, info))
+    }
+
+    /// The light vertex `r` refers to (a photon), with its sub-path up to it.
+    fn photon(&self, r: VertexRef) -> LightEnd<'_> {
+        let chunk = &self.chunks[r.chunk as usize];
+        let index = r.index as usize;
+        let vertex = &chunk.vertices[index];
+        let info = &chunk.paths[vertex.path as usize % LIGHT_CHUNK];
+        let path = chunk.densities.get(info.start as usize..=index).unwrap_or_default();
+        LightEnd { vertex, path, info }
+    }
+
     /// Whether the technique with `s` view and `t` light vertices contributes.
     fn keeps(&self, s: u32, t: u32) -> bool {
         let settings = &self.engine.settings;

@@ -24,19 +24,46 @@ impl VcmPass<'_> {
 
     /// n_i / nΦ of a merge of `at` (the last vertex of `at.view`) with `photon`, whose
     /// full path `scratch` assembles.
-    fn probe_reuse(&self, at: &ViewVertex, photon: &LightVertex, scratch: &mut GeneralPath) -> f32 {
-        let eval = at.bsdf.eval(at.wo, photon.wo, TransportMode::Radiance);
-        let info = &self.paths[photon.path as usize];
-        let path = &self.light_vertices[info.start as usize..=photon.index as usize];
-        scratch.merge(at.view, path, info, eval.pdf_w_fwd, eval.pdf_w_rev);
+    fn probe_reuse(&self, at: &ViewVertex, photon: VertexRef, scratch: &mut GeneralPath) -> f32 {
+        let photon = self.probe_photon(photon);
+        let eval = at.bsdf.eval(at.wo, photon.vertex.wo, TransportMode::Radiance);
+        scratch.merge(at.view, photon.path, photon.info, eval.pdf_w_fwd, eval.pdf_w_rev);
         scratch.reuse_factors(self);
         (scratch.reuse[at.view.len() - 1] / f64::from(self.k.light_path_count)) as f32
+    }
+
+    /// The photon `r` with the densities of its sub-path up to it: from the store if it keeps
+    /// them, else from the probe's own store, the same light sub-paths traced again with their
+    /// densities (serially: this may run inside the probes' parallel loop).
+    fn probe_photon(&self, r: VertexRef) -> LightEnd<'_> {
+        let photon = self.photon(r);
+        if self.keep_densities {
+            return photon;
+        }
+        let store = self.probe_store.get_or_init(|| {
+            let mut chunks: Vec<LightChunk> = Vec::new();
+            chunks.resize_with(self.chunks.len(), LightChunk::default);
+            for (c, chunk) in chunks.iter_mut().enumerate() {
+                self.trace_chunk(c, chunk, true);
+            }
+            chunks
+        });
+        // With the densities, every vertex of a sub-path is stored: the photon's index there
+        // is its path length from the source.
+        let chunk = &store[r.chunk as usize];
+        let info = &chunk.paths[photon.vertex.path as usize % LIGHT_CHUNK];
+        let index = (info.start + photon.vertex.path_length) as usize;
+        LightEnd {
+            vertex: &chunk.vertices[index],
+            path: &chunk.densities[info.start as usize..=index],
+            info,
+        }
     }
 }
 
 /// The probe's visitor.
 struct Probe<'p> {
-    photons: &'p KdTree<LightVertex>,
+    photons: &'p KdTree<VertexRef>,
     result: MergeProbe,
     /// The first vertex that can merge has been reported.
     first_done: bool,
@@ -61,8 +88,8 @@ impl ViewVisitor for Probe<'_> {
         let mut scratch = GeneralPath::default();
         // The merge with the nearest photon: its reuse factor (once), and its full path's
         // footprints at the first vertex.
-        let nearest = nearest_photon(self.photons, at.surface.point, pass.k.radius)
-            .map(|photon| pass.probe_reuse(at, &photon, &mut scratch));
+        let nearest = nearest_photon(pass, self.photons, at.surface.point, pass.k.radius)
+            .map(|photon| pass.probe_reuse(at, photon, &mut scratch));
         if !self.first_done {
             self.first_done = true;
             // `scratch` holds the nearest photon's full path, if there is one; the view
@@ -84,23 +111,24 @@ impl ViewVisitor for Probe<'_> {
         }
         // The render's merges here: each photon within the radius, weighted as it is weighted.
         let (mut sum, mut total) = self.result.merge_reuse;
-        self.photons.for_each_within(at.surface.point, pass.k.radius, |photon| {
-            if photon.path_length + state.path_length > max_depth {
+        self.photons.for_each_within(at.surface.point, pass.k.radius, |&r| {
+            let photon = pass.photon(r);
+            if photon.vertex.path_length + state.path_length > max_depth {
                 return;
             }
-            let eval = at.bsdf.eval(at.wo, photon.wo, TransportMode::Radiance);
+            let eval = at.bsdf.eval(at.wo, photon.vertex.wo, TransportMode::Radiance);
             if eval.f == Rgb::ZERO {
                 return;
             }
             let weight = if pass.engine.ppm {
                 1.0
             } else {
-                pass.merge_weight(at, photon, eval.pdf_w_fwd, eval.pdf_w_rev, &mut scratch)
+                pass.merge_weight(at, &photon, eval.pdf_w_fwd, eval.pdf_w_rev, &mut scratch)
             };
-            let contribution = state.throughput * eval.f * photon.throughput * weight;
+            let contribution = state.throughput * eval.f * photon.vertex.throughput * weight;
             let c = f64::from(contribution.element_sum()) / 3.0;
             if c > 0.0 && c.is_finite() {
-                sum += c * f64::from(pass.probe_reuse(at, photon, &mut scratch));
+                sum += c * f64::from(pass.probe_reuse(at, r, &mut scratch));
                 total += c;
             }
         });
@@ -113,17 +141,18 @@ impl ViewVisitor for Probe<'_> {
 /// The photon nearest to `point` within `radius`, the radius doubled up to six times when
 /// none is found.
 pub(super) fn nearest_photon(
-    photons: &KdTree<LightVertex>,
+    pass: &VcmPass,
+    photons: &KdTree<VertexRef>,
     point: Vec3,
     radius: f32,
-) -> Option<LightVertex> {
+) -> Option<VertexRef> {
     let mut r = radius;
     for _ in 0..7 {
-        let mut best: Option<(f32, LightVertex)> = None;
-        photons.for_each_within(point, r, |v| {
-            let d2 = v.position.distance_squared(point);
+        let mut best: Option<(f32, VertexRef)> = None;
+        photons.for_each_within(point, r, |&photon| {
+            let d2 = pass.photon(photon).vertex.position.distance_squared(point);
             if best.is_none_or(|(b, _)| d2 < b) {
-                best = Some((d2, *v));
+                best = Some((d2, photon));
             }
         });
         if let Some((_, v)) = best {

@@ -36,17 +36,17 @@ impl SplitWeights {
     /// known (they enter the prefix sums), each sub-path from its source.
     pub(super) fn complete_light_paths(
         &self,
-        vertices: &mut [LightVertex],
+        densities: &mut [SubPathDensities],
         paths: &[LightPathInfo],
     ) {
         for info in paths {
             let rule = self.light_rule(info.hittable);
-            let path = &mut vertices[info.start as usize..info.end as usize];
+            let path = &mut densities[info.start as usize..info.end as usize];
             for m in 0..path.len() {
                 let (before, rest) = path.split_at_mut(m);
-                let previous = before.last().map(|v| &v.densities);
-                rule.count_density(&mut rest[0].densities, previous, m);
-                rule.close(&mut rest[0].densities, previous, m, self.epsilon);
+                let previous = before.last();
+                rule.count_density(&mut rest[0], previous, m);
+                rule.close(&mut rest[0], previous, m, self.epsilon);
             }
         }
     }
@@ -80,17 +80,16 @@ impl SplitWeights {
     /// with `last_rev_a` per area, and z_{t−1} samples its predecessor with `rev_w`.
     fn light_side<'l>(
         &self,
-        light: &'l [LightVertex],
+        light: &'l [SubPathDensities],
         info: &LightPathInfo,
         last_rev_a: f32,
         rev_w: f32,
-    ) -> Side<'l, [LightVertex]> {
+    ) -> Side<'l, [SubPathDensities]> {
         let t = light.len();
         let mut side = Side::stored(light, self.light_rule(info.hittable), info.selection);
         side.last_rev_a = last_rev_a;
         if t >= 2 {
-            let joined = &light[t - 1].densities;
-            let rev_a = toward_source_area(rev_w, joined, t == 2, info);
+            let rev_a = toward_source_area(rev_w, &light[t - 1], t == 2, info);
             side.before_last_rev = (rev_a, Step::Density(rev_w));
         }
         side
@@ -263,15 +262,14 @@ impl SplitWeights {
     pub(super) fn connection(
         &self,
         view: &[SubPathDensities],
-        light: &[LightVertex],
+        light: &[SubPathDensities],
         info: &LightPathInfo,
         link: &Link,
     ) -> f32 {
         let (Some(y), Some(z)) = (view.last(), light.last()) else { return 0.0 };
         let mut view_side = self.view_side(view, link.light_fwd_a, link.camera_rev_w);
         let mut light_side = self.light_side(light, info, link.camera_fwd_a, link.light_rev_w);
-        view_side.other_footprint =
-            self.across(z.densities.footprint, link.light_fwd_w, link.distance);
+        view_side.other_footprint = self.across(z.footprint, link.light_fwd_w, link.distance);
         view_side.other_p0 = info.selection;
         light_side.other_footprint = self.across(y.footprint, link.camera_fwd_w, link.distance);
         self.weight(&view_side, &light_side, Own::Joint)
@@ -281,7 +279,7 @@ impl SplitWeights {
     /// `camera_pdf_a` per area (per pixel: `pixel_pdf_w` per solid angle) at `distance`.
     pub(super) fn light_tracing(
         &self,
-        light: &[LightVertex],
+        light: &[SubPathDensities],
         info: &LightPathInfo,
         camera_pdf_a: f32,
         pixel_pdf_w: f32,
@@ -301,13 +299,12 @@ impl SplitWeights {
     pub(super) fn merge(
         &self,
         view: &[SubPathDensities],
-        light: &[LightVertex],
+        light: &[SubPathDensities],
         info: &LightPathInfo,
         camera_fwd_w: f32,
         camera_rev_w: f32,
     ) -> f32 {
         let (Some(y), Some(photon)) = (view.last(), light.last()) else { return 0.0 };
-        let photon = &photon.densities;
         // x_i is sampled by both sides: the photon's own density is its light-side one. The
         // light side ends at the photon's predecessor, which the view vertex reaches along
         // the photon's incoming direction.

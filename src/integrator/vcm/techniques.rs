@@ -102,8 +102,7 @@ impl VcmPass<'_> {
         scratch: &mut GeneralPath,
     ) -> Rgb {
         let (state, surface) = (at.state, at.surface);
-        let Some(info) = self.paths.get(light_path) else { return Rgb::ZERO };
-        let path = &self.light_vertices[info.start as usize..info.end as usize];
+        let Some((path, densities, info)) = self.light_path(light_path) else { return Rgb::ZERO };
         let mut sum = Rgb::ZERO;
         let mut batch = self.engine.settings.connection_packets.then(ShadowBatch::default);
         for (j, v) in path.iter().enumerate() {
@@ -154,7 +153,9 @@ impl VcmPass<'_> {
                 light_fwd_a: light_pdf_a,
                 light_rev_w: light_eval.pdf_w_rev,
             };
-            let weight = self.connection_weight(at, &path[..=j], info, &link, scratch);
+            let joined =
+                LightEnd { vertex: v, path: densities.get(..=j).unwrap_or_default(), info };
+            let weight = self.connection_weight(at, &joined, &link, scratch);
             let contribution = unweighted * weight;
             if !contribution.is_finite() {
                 continue;
@@ -176,7 +177,9 @@ impl VcmPass<'_> {
         let ppm = self.engine.ppm;
         let mut sum = Rgb::ZERO;
         profile::time(Kind::PhotonQuery, || {
-            photons.for_each_within(at.surface.point, k.radius, |v| {
+            photons.for_each_within(at.surface.point, k.radius, |&photon| {
+                let photon = self.photon(photon);
+                let v = photon.vertex;
                 let length = v.path_length + state.path_length;
                 if length > max_depth
                     || self.engine.settings.path_length.is_some_and(|l| l != length)
@@ -190,7 +193,7 @@ impl VcmPass<'_> {
                 let weight = if ppm {
                     1.0
                 } else {
-                    self.merge_weight(at, v, eval.pdf_w_fwd, eval.pdf_w_rev, scratch)
+                    self.merge_weight(at, &photon, eval.pdf_w_fwd, eval.pdf_w_rev, scratch)
                 };
                 sum += eval.f * v.throughput * weight;
             })

@@ -2,13 +2,13 @@
 //! light vertices, and the state of a sub-path while it is traced.
 
 use super::*;
-use crate::mis::split_path::SubPathRecords;
 pub use crate::mis::sub_path::SubPathDensities;
 
-/// Where a light sub-path's vertices are in the vertex list, and what its source was.
+/// Where a light sub-path's vertices are in its chunk's store, and what its source was.
 #[derive(Debug, Clone, Copy, Default)]
-pub(super) struct LightPathInfo {
-    /// Index of the source vertex (path length 0); the path runs to `end` (exclusive).
+pub struct LightPathInfo {
+    /// Index in the chunk of its first stored vertex (with the densities kept: the source,
+    /// path length 0); the path runs to `end` (exclusive).
     pub(super) start: u32,
     pub(super) end: u32,
     /// Area of the emitting surface (0 for point lights): the light footprint's start.
@@ -22,9 +22,13 @@ pub(super) struct LightPathInfo {
     pub(super) at_infinity: bool,
 }
 
-/// A light sub-path vertex: what connections and merges need, nothing more. Every vertex of
-/// a light sub-path is stored, the source (path length 0) and delta vertices included, since
-/// the general evaluator walks whole paths; connections and merges skip those.
+/// A light sub-path vertex: what connections and merges need, nothing more (88 bytes). The
+/// MIS densities that the split and general evaluators walk are kept beside it, in a side
+/// array of [`SubPathDensities`] (60 bytes a vertex) that only those evaluators allocate
+/// (`LightChunk::densities`); the constant-cost weights read the partial sums here. With the
+/// densities, every vertex of a light sub-path is stored, the source (path length 0) and delta
+/// vertices included, since those evaluators walk whole paths; without, only the vertices
+/// that connections and merges use.
 #[derive(Debug, Clone, Copy)]
 pub struct LightVertex {
     pub position: Vec3,
@@ -37,10 +41,9 @@ pub struct LightVertex {
     pub throughput: Rgb,
     /// Segments from the light to this vertex (0: on the light).
     pub path_length: u32,
+    /// Its BSDF is a delta (nothing connects to or merges with it).
+    pub delta: bool,
     pub sums: PartialSums,
-    pub densities: SubPathDensities,
-    /// Index of this vertex in the iteration's vertex list.
-    pub index: u32,
     /// Index of its light sub-path.
     pub path: u32,
 }
@@ -48,17 +51,7 @@ pub struct LightVertex {
 impl LightVertex {
     /// Whether connections and merges can use this vertex.
     pub(super) fn connectable(&self) -> bool {
-        self.path_length > 0 && !self.densities.delta
-    }
-}
-
-impl SubPathRecords for [LightVertex] {
-    fn count(&self) -> usize {
-        self.len()
-    }
-
-    fn densities(&self, m: usize) -> &SubPathDensities {
-        &self[m].densities
+        self.path_length > 0 && !self.delta
     }
 }
 
@@ -66,6 +59,24 @@ impl Positioned for LightVertex {
     fn position(&self) -> Vec3 {
         self.position
     }
+}
+
+/// Where a light vertex is in the iteration's store: its chunk and its index there. The
+/// photon map holds these (8 bytes a photon), not copies of the vertices.
+#[derive(Debug, Clone, Copy)]
+pub struct VertexRef {
+    pub(super) chunk: u32,
+    pub(super) index: u32,
+}
+
+/// The light side of a technique: the light vertex at the joint, the densities of its
+/// sub-path from the source up to it (empty with the constant-cost weights, which read the
+/// vertex's partial sums instead), and its sub-path's source.
+#[derive(Clone, Copy)]
+pub(super) struct LightEnd<'a> {
+    pub(super) vertex: &'a LightVertex,
+    pub(super) path: &'a [SubPathDensities],
+    pub(super) info: &'a LightPathInfo,
 }
 
 /// The state of a sub-path while it is being traced.

@@ -101,7 +101,7 @@ impl VcmPass<'_> {
         } else {
             (Vec::new(), GeneralPath::default())
         };
-        let light_path = pixel % self.paths.len().max(1);
+        let light_path = pixel % self.light_paths().max(1);
         let mut estimate = Estimate { light_path, color: Rgb::ZERO, scratch };
         self.walk_view_path(ray, first, sampler, rays, general.then_some(&mut view), &mut estimate);
         let Estimate { color, scratch, .. } = estimate;

@@ -23,7 +23,7 @@ pub(super) struct EmitterHit {
 impl VcmPass<'_> {
     /// Whether the general full-path evaluator weighs this pass's techniques.
     pub(super) fn general(&self) -> bool {
-        !matches!(self.engine.settings.weighting, Weighting::Fast)
+        self.engine.settings.weighting.walks_sub_paths()
     }
 
     /// t = 0 on a surface light [tech. rep. (42)-(43)].
@@ -135,29 +135,27 @@ impl VcmPass<'_> {
         })
     }
 
-    /// 2 ≤ s: `at` joined to the last vertex of `light_path` (its light sub-path from the
-    /// source) along `link` [tech. rep. (40)-(41)].
+    /// 2 ≤ s: `at` joined to the light vertex `joined` along `link` [tech. rep. (40)-(41)].
     pub(super) fn connection_weight(
         &self,
         at: &ViewVertex,
-        light_path: &[LightVertex],
-        info: &LightPathInfo,
+        joined: &LightEnd,
         link: &Link,
         scratch: &mut GeneralPath,
     ) -> f32 {
+        let (path, info) = (joined.path, joined.info);
         if let Some(split) = self.split() {
-            return split.connection(at.view, light_path, info, link);
+            return split.connection(at.view, path, info, link);
         }
         if self.general() {
-            scratch.connection(at.view, light_path, info, link);
+            scratch.connection(at.view, path, info, link);
             return scratch.weight(self, Technique::Connection { s: at.view.len() });
         }
-        let Some(joined) = light_path.last() else { return 0.0 };
         profile::time(Kind::Mis, || {
             vcm_sums::connection_weight(
                 &self.k.mis,
                 &at.state.sums,
-                &joined.sums,
+                &joined.vertex.sums,
                 link.camera_fwd_a,
                 link.light_fwd_a,
                 link.camera_rev_w,
@@ -166,23 +164,22 @@ impl VcmPass<'_> {
         })
     }
 
-    /// s = 1: the last vertex of `light_path` connected to the camera, which picks it with
+    /// s = 1: the light vertex `joined` connected to the camera, which picks it with
     /// `camera_pdf_a` per area (per pixel: `pixel_pdf_w` per solid angle) at `distance`;
     /// `light_rev_w` is the vertex's density of its own predecessor [tech. rep. (46)-(47)].
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn light_tracing_weight(
         &self,
-        light_path: &[LightVertex],
-        info: &LightPathInfo,
+        joined: &LightEnd,
         camera_pdf_a: f32,
         pixel_pdf_w: f32,
         distance: f32,
         light_rev_w: f32,
         scratch: &mut GeneralPath,
     ) -> f32 {
+        let (path, info) = (joined.path, joined.info);
         if let Some(split) = self.split() {
             return split.light_tracing(
-                light_path,
+                path,
                 info,
                 camera_pdf_a,
                 pixel_pdf_w,
@@ -191,19 +188,12 @@ impl VcmPass<'_> {
             );
         }
         if self.general() {
-            scratch.light_tracing(
-                light_path,
-                info,
-                camera_pdf_a,
-                pixel_pdf_w,
-                distance,
-                light_rev_w,
-            );
+            scratch.light_tracing(path, info, camera_pdf_a, pixel_pdf_w, distance, light_rev_w);
             return scratch.weight(self, Technique::Connection { s: 1 });
         }
-        let Some(joined) = light_path.last() else { return 0.0 };
         profile::time(Kind::Mis, || {
-            vcm_sums::camera_connection_weight(&self.k.mis, &joined.sums, camera_pdf_a, light_rev_w)
+            let sums = &joined.vertex.sums;
+            vcm_sums::camera_connection_weight(&self.k.mis, sums, camera_pdf_a, light_rev_w)
         })
     }
 
@@ -212,17 +202,16 @@ impl VcmPass<'_> {
     pub(super) fn merge_weight(
         &self,
         at: &ViewVertex,
-        photon: &LightVertex,
+        photon: &LightEnd,
         camera_fwd_w: f32,
         camera_rev_w: f32,
         scratch: &mut GeneralPath,
     ) -> f32 {
+        let (path, info) = (photon.path, photon.info);
+        if let Some(split) = self.split() {
+            return split.merge(at.view, path, info, camera_fwd_w, camera_rev_w);
+        }
         if self.general() {
-            let info = &self.paths[photon.path as usize];
-            let path = &self.light_vertices[info.start as usize..=photon.index as usize];
-            if let Some(split) = self.split() {
-                return split.merge(at.view, path, info, camera_fwd_w, camera_rev_w);
-            }
             scratch.merge(at.view, path, info, camera_fwd_w, camera_rev_w);
             return scratch.weight(self, Technique::Merge { i: at.view.len() - 1 });
         }
@@ -230,7 +219,7 @@ impl VcmPass<'_> {
             vcm_sums::merge_weight(
                 &self.k.mis,
                 &at.state.sums,
-                &photon.sums,
+                &photon.vertex.sums,
                 camera_fwd_w,
                 camera_rev_w,
             )
