@@ -22,6 +22,21 @@ pub(super) struct LightChunk {
     pub(super) scratch: GeneralPath,
 }
 
+impl LightChunk {
+    /// The stored vertex `vertex` of this chunk's sub-path `info` as the light side of a
+    /// technique.
+    pub(super) fn end<'c>(
+        &'c self,
+        info: &'c LightPathInfo,
+        vertex: &'c LightVertex,
+    ) -> LightEnd<'c> {
+        let source = info.densities as usize;
+        let end = source + vertex.path_length as usize;
+        let path = self.densities.get(source..=end).unwrap_or_default();
+        LightEnd { vertex, path, info }
+    }
+}
+
 /// Bands of the image whose splats are summed in parallel.
 const SPLAT_BANDS: usize = 16;
 
@@ -145,7 +160,6 @@ impl VcmPass<'_> {
         };
         let start = out.densities.len();
         if keep_densities {
-            out.vertices.push(source);
             out.densities.push(SubPathDensities {
                 own_a: direct_pdf_a,
                 footprint: Footprint::start(info.light_area),
@@ -227,8 +241,8 @@ impl VcmPass<'_> {
                     }
                 }
                 out.densities.push(densities);
-                out.vertices.push(vertex);
-            } else if vertex.connectable() {
+            }
+            if vertex.connectable() {
                 out.vertices.push(vertex);
             }
             if !vertex.delta

@@ -378,10 +378,13 @@ impl Integrator for Vcm {
             // Count this iteration's photons, then give every light vertex its density.
             if let Ok(mut grid) = density.write() {
                 let vertices = pass.chunks.iter().flat_map(|c| &c.vertices);
-                grid.add_iteration(vertices.filter(|v| v.connectable()).map(|v| v.position));
+                grid.add_iteration(vertices.map(|v| v.position));
                 let (grid, split) = (&*grid, pass.split.as_ref());
                 pass.chunks.par_iter_mut().for_each(|chunk| {
-                    for (v, d) in chunk.vertices.iter().zip(&mut chunk.densities) {
+                    // The vertices that can merge (the weights read no other's density).
+                    for v in &chunk.vertices {
+                        let info = &chunk.paths[v.path as usize % LIGHT_CHUNK];
+                        let d = &mut chunk.densities[(info.densities + v.path_length) as usize];
                         d.photon_density = grid.density(v.position, v.geometric_normal);
                     }
                     if let Some(split) = split {
@@ -398,9 +401,8 @@ impl Integrator for Vcm {
             profile::time(Kind::PhotonMapBuild, || {
                 photons.clear();
                 photons.par_extend(chunks.par_iter().enumerate().flat_map_iter(|(c, chunk)| {
-                    let connectable =
-                        chunk.vertices.iter().enumerate().filter(|(_, v)| v.connectable());
-                    connectable.map(move |(i, _)| VertexRef { chunk: c as u32, index: i as u32 })
+                    let (chunk, count) = (c as u32, chunk.vertices.len() as u32);
+                    (0..count).map(move |index| VertexRef { chunk, index })
                 }));
                 profile::count_items(Kind::PhotonMapBuild, photons.len() as u64);
                 tree.build_with(&mut photons, |r| pass_vertex(chunks, *r).position);
@@ -411,6 +413,13 @@ impl Integrator for Vcm {
         pass.leftover = buffers;
         Box::new(pass)
     }
+}
+
+/// The light vertex `r` refers to in `chunks`, with its sub-path up to it.
+fn photon_in(chunks: &[LightChunk], r: VertexRef) -> LightEnd<'_> {
+    let chunk = &chunks[r.chunk as usize];
+    let vertex = &chunk.vertices[r.index as usize];
+    chunk.end(&chunk.paths[vertex.path as usize % LIGHT_CHUNK], vertex)
 }
 
 /// The light vertex `r` refers to.
@@ -431,16 +440,17 @@ impl VcmPass<'_> {
         for index in first..(first + LIGHT_CHUNK).min(self.light_paths) {
             let stream = (self.iteration as u64, Stream::Light, index as u64);
             let mut sampler = Sampler::new(self.seed, stream.0, stream.1, stream.2);
-            let start = chunk.vertices.len();
+            let (start, source) = (chunk.vertices.len(), chunk.densities.len());
             let mut info = self.trace_light_path(&mut sampler, index as u32, chunk, keep_densities);
             if self.engine.light_trace_only {
                 // Light tracing has splatted the path: nothing connects to or merges with
                 // its vertices later, so they are not kept.
                 chunk.vertices.truncate(start);
-                chunk.densities.truncate(start);
+                chunk.densities.truncate(source);
             }
             info.start = start as u32;
             info.end = chunk.vertices.len() as u32;
+            info.densities = source as u32;
             chunk.paths.push(info);
         }
     }
@@ -450,27 +460,15 @@ impl VcmPass<'_> {
         self.light_paths
     }
 
-    /// Light sub-path `path`: its stored vertices, their densities (empty with the
-    /// constant-cost weights) and its source.
-    fn light_path(
-        &self,
-        path: usize,
-    ) -> Option<(&[LightVertex], &[SubPathDensities], &LightPathInfo)> {
+    /// Light sub-path `path`: its chunk and where it is there.
+    fn light_path(&self, path: usize) -> Option<(&LightChunk, &LightPathInfo)> {
         let chunk = self.chunks.get(path / LIGHT_CHUNK)?;
-        let info = chunk.paths.get(path % LIGHT_CHUNK)?;
-        let range = info.start as usize..info.end as usize;
-        let densities = chunk.densities.get(range.clone()).unwrap_or_default();
-        Some((&chunk.vertices[range], densities, info))
+        Some((chunk, chunk.paths.get(path % LIGHT_CHUNK)?))
     }
 
     /// The light vertex `r` refers to (a photon), with its sub-path up to it.
     fn photon(&self, r: VertexRef) -> LightEnd<'_> {
-        let chunk = &self.chunks[r.chunk as usize];
-        let index = r.index as usize;
-        let vertex = &chunk.vertices[index];
-        let info = &chunk.paths[vertex.path as usize % LIGHT_CHUNK];
-        let path = chunk.densities.get(info.start as usize..=index).unwrap_or_default();
-        LightEnd { vertex, path, info }
+        photon_in(&self.chunks, r)
     }
 
     /// Whether the technique with `s` view and `t` light vertices contributes.

@@ -36,9 +36,8 @@ impl VcmPass<'_> {
     /// them, else from the probe's own store, the same light sub-paths traced again with their
     /// densities (serially: this may run inside the probes' parallel loop).
     fn probe_photon(&self, r: VertexRef) -> LightEnd<'_> {
-        let photon = self.photon(r);
         if self.keep_densities {
-            return photon;
+            return self.photon(r);
         }
         let store = self.probe_store.get_or_init(|| {
             let mut chunks: Vec<LightChunk> = Vec::new();
@@ -48,16 +47,8 @@ impl VcmPass<'_> {
             }
             chunks
         });
-        // With the densities, every vertex of a sub-path is stored: the photon's index there
-        // is its path length from the source.
-        let chunk = &store[r.chunk as usize];
-        let info = &chunk.paths[photon.vertex.path as usize % LIGHT_CHUNK];
-        let index = (info.start + photon.vertex.path_length) as usize;
-        LightEnd {
-            vertex: &chunk.vertices[index],
-            path: &chunk.densities[info.start as usize..=index],
-            info,
-        }
+        // The same sub-paths: the same vertices at the same places.
+        photon_in(store, r)
     }
 }
 

@@ -39,9 +39,12 @@ impl SplitWeights {
         densities: &mut [SubPathDensities],
         paths: &[LightPathInfo],
     ) {
-        for info in paths {
+        // A chunk's sub-paths' densities follow one another: each runs to the next's source.
+        let sources = paths.iter().map(|info| info.densities as usize);
+        let ends = sources.clone().skip(1).chain([densities.len()]);
+        for ((info, source), end) in paths.iter().zip(sources).zip(ends) {
             let rule = self.light_rule(info.hittable);
-            let path = &mut densities[info.start as usize..info.end as usize];
+            let path = &mut densities[source..end];
             for m in 0..path.len() {
                 let (before, rest) = path.split_at_mut(m);
                 let previous = before.last();

@@ -102,15 +102,16 @@ impl VcmPass<'_> {
         scratch: &mut GeneralPath,
     ) -> Rgb {
         let (state, surface) = (at.state, at.surface);
-        let Some((path, densities, info)) = self.light_path(light_path) else { return Rgb::ZERO };
+        let Some((chunk, info)) = self.light_path(light_path) else { return Rgb::ZERO };
+        let path = &chunk.vertices[info.start as usize..info.end as usize];
         let mut sum = Rgb::ZERO;
         let mut batch = self.engine.settings.connection_packets.then(ShadowBatch::default);
-        for (j, v) in path.iter().enumerate() {
+        for v in path {
             // Vertices are stored in order of path length.
             if v.path_length + 1 + state.path_length > self.engine.settings.max_depth {
                 break;
             }
-            if !v.connectable() || !self.keeps(state.path_length + 1, v.path_length + 1) {
+            if !self.keeps(state.path_length + 1, v.path_length + 1) {
                 continue;
             }
             let to_light = v.position - surface.point;
@@ -153,9 +154,7 @@ impl VcmPass<'_> {
                 light_fwd_a: light_pdf_a,
                 light_rev_w: light_eval.pdf_w_rev,
             };
-            let joined =
-                LightEnd { vertex: v, path: densities.get(..=j).unwrap_or_default(), info };
-            let weight = self.connection_weight(at, &joined, &link, scratch);
+            let weight = self.connection_weight(at, &chunk.end(info, v), &link, scratch);
             let contribution = unweighted * weight;
             if !contribution.is_finite() {
                 continue;

@@ -7,10 +7,12 @@ pub use crate::mis::sub_path::SubPathDensities;
 /// Where a light sub-path's vertices are in its chunk's store, and what its source was.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct LightPathInfo {
-    /// Index in the chunk of its first stored vertex (with the densities kept: the source,
-    /// path length 0); the path runs to `end` (exclusive).
+    /// Its stored vertices, in the chunk's `vertices`: from `start` to `end` (exclusive).
     pub(super) start: u32,
     pub(super) end: u32,
+    /// Its source's index in the chunk's `densities` (when kept): the densities of its
+    /// vertex of path length l are at `densities + l`.
+    pub(super) densities: u32,
     /// Area of the emitting surface (0 for point lights): the light footprint's start.
     pub(super) light_area: f32,
     /// Probability of having selected the light.
@@ -22,13 +24,11 @@ pub struct LightPathInfo {
     pub(super) at_infinity: bool,
 }
 
-/// A light sub-path vertex: what connections and merges need, nothing more (88 bytes). The
-/// MIS densities that the split and general evaluators walk are kept beside it, in a side
-/// array of [`SubPathDensities`] (60 bytes a vertex) that only those evaluators allocate
-/// (`LightChunk::densities`); the constant-cost weights read the partial sums here. With the
-/// densities, every vertex of a light sub-path is stored, the source (path length 0) and delta
-/// vertices included, since those evaluators walk whole paths; without, only the vertices
-/// that connections and merges use.
+/// A light sub-path vertex that connections and merges use: what they need, nothing more
+/// (88 bytes); the sources and delta vertices are not stored. The MIS densities that the split
+/// and general evaluators walk are kept apart, for every vertex of a sub-path from its source,
+/// in a side array of [`SubPathDensities`] (60 bytes a vertex) that only those evaluators
+/// allocate (`LightChunk::densities`); the constant-cost weights read the partial sums here.
 #[derive(Debug, Clone, Copy)]
 pub struct LightVertex {
     pub position: Vec3,
