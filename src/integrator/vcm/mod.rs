@@ -466,6 +466,11 @@ impl VcmPass<'_> {
         Some((chunk, chunk.paths.get(path % LIGHT_CHUNK)?))
     }
 
+    /// The light vertex `r` refers to (a photon).
+    fn vertex(&self, r: VertexRef) -> &LightVertex {
+        pass_vertex(&self.chunks, r)
+    }
+
     /// The light vertex `r` refers to (a photon), with its sub-path up to it.
     fn photon(&self, r: VertexRef) -> LightEnd<'_> {
         photon_in(&self.chunks, r)

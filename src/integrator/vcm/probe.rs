@@ -103,20 +103,20 @@ impl ViewVisitor for Probe<'_> {
         // The render's merges here: each photon within the radius, weighted as it is weighted.
         let (mut sum, mut total) = self.result.merge_reuse;
         self.photons.for_each_within(at.surface.point, pass.k.radius, |&r| {
-            let photon = pass.photon(r);
-            if photon.vertex.path_length + state.path_length > max_depth {
+            let photon = pass.vertex(r);
+            if photon.path_length + state.path_length > max_depth {
                 return;
             }
-            let eval = at.bsdf.eval(at.wo, photon.vertex.wo, TransportMode::Radiance);
+            let eval = at.bsdf.eval(at.wo, photon.wo, TransportMode::Radiance);
             if eval.f == Rgb::ZERO {
                 return;
             }
             let weight = if pass.engine.ppm {
                 1.0
             } else {
-                pass.merge_weight(at, &photon, eval.pdf_w_fwd, eval.pdf_w_rev, &mut scratch)
+                pass.merge_weight(at, r, eval.pdf_w_fwd, eval.pdf_w_rev, &mut scratch)
             };
-            let contribution = state.throughput * eval.f * photon.vertex.throughput * weight;
+            let contribution = state.throughput * eval.f * photon.throughput * weight;
             let c = f64::from(contribution.element_sum()) / 3.0;
             if c > 0.0 && c.is_finite() {
                 sum += c * f64::from(pass.probe_reuse(at, r, &mut scratch));
@@ -141,7 +141,7 @@ pub(super) fn nearest_photon(
     for _ in 0..7 {
         let mut best: Option<(f32, VertexRef)> = None;
         photons.for_each_within(point, r, |&photon| {
-            let d2 = pass.photon(photon).vertex.position.distance_squared(point);
+            let d2 = pass.vertex(photon).position.distance_squared(point);
             if best.is_none_or(|(b, _)| d2 < b) {
                 best = Some((d2, photon));
             }

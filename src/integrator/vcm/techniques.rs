@@ -177,8 +177,7 @@ impl VcmPass<'_> {
         let mut sum = Rgb::ZERO;
         profile::time(Kind::PhotonQuery, || {
             photons.for_each_within(at.surface.point, k.radius, |&photon| {
-                let photon = self.photon(photon);
-                let v = photon.vertex;
+                let v = self.vertex(photon);
                 let length = v.path_length + state.path_length;
                 if length > max_depth
                     || self.engine.settings.path_length.is_some_and(|l| l != length)
@@ -192,7 +191,7 @@ impl VcmPass<'_> {
                 let weight = if ppm {
                     1.0
                 } else {
-                    self.merge_weight(at, &photon, eval.pdf_w_fwd, eval.pdf_w_rev, scratch)
+                    self.merge_weight(at, photon, eval.pdf_w_fwd, eval.pdf_w_rev, scratch)
                 };
                 sum += eval.f * v.throughput * weight;
             })

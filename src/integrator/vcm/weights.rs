@@ -202,16 +202,17 @@ impl VcmPass<'_> {
     pub(super) fn merge_weight(
         &self,
         at: &ViewVertex,
-        photon: &LightEnd,
+        photon: VertexRef,
         camera_fwd_w: f32,
         camera_rev_w: f32,
         scratch: &mut GeneralPath,
     ) -> f32 {
-        let (path, info) = (photon.path, photon.info);
-        if let Some(split) = self.split() {
-            return split.merge(at.view, path, info, camera_fwd_w, camera_rev_w);
-        }
         if self.general() {
+            // Only these evaluators look up the photon's sub-path.
+            let LightEnd { path, info, .. } = self.photon(photon);
+            if let Some(split) = self.split() {
+                return split.merge(at.view, path, info, camera_fwd_w, camera_rev_w);
+            }
             scratch.merge(at.view, path, info, camera_fwd_w, camera_rev_w);
             return scratch.weight(self, Technique::Merge { i: at.view.len() - 1 });
         }
@@ -219,7 +220,7 @@ impl VcmPass<'_> {
             vcm_sums::merge_weight(
                 &self.k.mis,
                 &at.state.sums,
-                &photon.vertex.sums,
+                &self.vertex(photon).sums,
                 camera_fwd_w,
                 camera_rev_w,
             )
