@@ -5,8 +5,9 @@
 //! The estimate is an upper bound on the large buffers: the film, the per-iteration buffers of
 //! the render loop, the light sub-path vertices of the bidirectional algorithms (assumed to
 //! reach the maximum depth: light paths × max depth vertices, in one store; the split and
-//! general evaluators keep each vertex's MIS densities beside it), the photon map (references
-//! into that store), and the scene's acceleration structure. Small, fixed allocations are
+//! general evaluators keep each vertex's MIS densities beside it), light tracing's splat
+//! records, the photon map (references into that store), and the scene's acceleration
+//! structure. Small, fixed allocations are
 //! ignored.
 
 use crate::integrator::vcm::{LightPathInfo, LightVertex, SubPathDensities, VertexRef};
@@ -62,15 +63,6 @@ impl fmt::Display for MemoryEstimate {
     }
 }
 
-/// Whether an algorithm keeps light sub-path vertices, and whether it builds a photon map.
-fn light_vertex_use(algorithm: Algorithm) -> (bool, bool) {
-    match algorithm.engine_mode() {
-        // Light tracing splats each light sub-path as it is traced and keeps none.
-        Some(mode) if !mode.light_traces_only() => (true, mode.merges()),
-        _ => (false, false),
-    }
-}
-
 /// Bytes per stored light vertex: the record, and with the split or general evaluator the MIS
 /// densities kept beside it.
 fn light_vertex_bytes(settings: &RenderSettings) -> u64 {
@@ -89,19 +81,20 @@ pub fn estimate(settings: &RenderSettings, triangles: usize, sum_layers: bool) -
         ("output", per_pixel(OUTPUT_PER_PIXEL + if sum_layers { SUM_LAYERS_PER_PIXEL } else { 0 })),
         ("scene", (triangles as u64).saturating_mul(SCENE_PER_TRIANGLE)),
     ];
-    let (vertices, merging) = light_vertex_use(settings.algorithm);
-    if vertices {
+    if let Some(mode) = settings.algorithm.engine_mode() {
         let paths = settings.light_paths.map_or(pixels, |n| n as u64);
         let count = paths.saturating_mul(u64::from(settings.max_depth));
-        parts.push(("light vertices", count.saturating_mul(light_vertex_bytes(settings))));
-        parts.push((
-            "light paths",
-            paths.saturating_mul(size_of::<LightPathInfo>() as u64).saturating_add(
-                // Splat records (at most one per vertex) and the splat image.
-                count.saturating_mul(SPLAT_RECORD).saturating_add(per_pixel(12)),
-            ),
-        ));
-        if merging {
+        // Light tracing splats each light sub-path as it is traced and keeps none.
+        if !mode.light_traces_only() {
+            parts.push(("light vertices", count.saturating_mul(light_vertex_bytes(settings))));
+            parts.push(("light paths", paths.saturating_mul(size_of::<LightPathInfo>() as u64)));
+        }
+        if mode.light_traces_only() || mode.connects() {
+            // Splat records (at most one per vertex) and the splat image.
+            let records = count.saturating_mul(SPLAT_RECORD);
+            parts.push(("splats", records.saturating_add(per_pixel(size_of::<Rgb>() as u64))));
+        }
+        if mode.merges() {
             parts.push(("photon map", count.saturating_mul(KD_TREE_PER_PHOTON)));
         }
     }
@@ -327,9 +320,15 @@ mod tests {
         );
         let bpt = RenderSettings { algorithm: Algorithm::Bpt, ..vcm.clone() };
         assert!(!estimate(&bpt, 0, false).parts.iter().any(|(n, _)| *n == "photon map"));
-        // Light tracing splats its sub-paths as it traces them and keeps no vertices.
+        // Light tracing splats its sub-paths as it traces them and keeps no vertices;
+        // the photon-mapping algorithms do not splat.
         let lt = RenderSettings { algorithm: Algorithm::Lt, ..vcm.clone() };
-        assert!(!estimate(&lt, 0, false).parts.iter().any(|(n, _)| *n == "light vertices"));
+        let has = |s: &RenderSettings, name: &str| {
+            estimate(s, 0, false).parts.iter().any(|(n, _)| *n == name)
+        };
+        assert!(!has(&lt, "light vertices") && has(&lt, "splats") && has(&vcm, "splats"));
+        let ppm = RenderSettings { algorithm: Algorithm::Ppm, ..vcm.clone() };
+        assert!(has(&ppm, "photon map") && !has(&ppm, "splats"));
         vcm.light_paths = Some(1000);
         assert!(estimate(&vcm, 0, false).total() < v.total() / 10);
         assert!(estimate(&pt, 0, true).total() > e.total());
