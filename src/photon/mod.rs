@@ -1,8 +1,9 @@
 //! The photon map: the light sub-path vertices of one iteration, indexed for fixed-radius
 //! queries by the view vertices that merge with them (the "M" of VCM).
 //!
-//! [`KdTree`] is the map the renderer uses: rebuilt every iteration from a `Vec` of photons,
-//! stored as an implicit median-split tree (no per-node pointers), queried without allocating.
+//! [`KdTree`] is the map the renderer uses: rebuilt every iteration from a `Vec` of photons
+//! (the renderer's are 8-byte references into its store of light vertices), stored as an
+//! implicit median-split tree (no per-node pointers), queried without allocating.
 //! [`HashGrid`] is SmallVCM's uniform hash grid (cell size 2r), kept for comparison in
 //! `benches/photon_map.rs`; both answer the same query with exactly the same result.
 //!

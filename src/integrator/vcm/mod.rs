@@ -3,10 +3,11 @@
 //! Connection and Merging", and its technical report "Implementing Vertex Connection and
 //! Merging", cited below as [tech. rep. (N)]).
 //!
-//! Per iteration: `nΦ` light sub-paths are traced (their vertices stored, light tracing
-//! splatted), the vertices go into a kd-tree, then one view sub-path per pixel connects to
-//! the light source (next-event estimation), to the vertices of "its" light sub-path, and
-//! merges with the photons near each of its vertices.
+//! Per iteration: `nΦ` light sub-paths are traced in parallel chunks, which are the one store
+//! of their vertices (light tracing splatted by image band, the bands summed in parallel), a
+//! kd-tree of references to those vertices is built (the photons), then one view sub-path per
+//! pixel connects to the light source (next-event estimation), to the vertices of "its" light
+//! sub-path, and merges with the photons near each of its vertices.
 //!
 //! MIS: the balance heuristic. Plain VCM and BPT evaluate it in constant time per technique
 //! with the recursive partial sums `d_vcm`, `d_vc`, `d_vm` carried along each sub-path
