@@ -59,14 +59,16 @@ impl Sampler {
 /// and are cheap, so they are never cut.
 pub const ROULETTE_START: u32 = 3;
 
-/// Russian roulette after a scattering with sample weight `weight` (f·|cos|/pdf) on a path of
+/// Russian roulette after a scattering with sample weight `weight` (f·|cos|/pdf, without the
+/// sample's radiance scaling: divide `BsdfSample::radiance_scale` out) on a path of
 /// `path_length` segments: the survival probability if the path goes on (divide its
 /// throughput by it), `None` if it ends. From [`ROULETTE_START`] on, one number is drawn.
 ///
 /// One rule for every sub-path, view or light: survival = min(1, the weight's largest
 /// channel), the vertex's own albedo estimate, so a path ends at the rate its energy decays.
 /// It does not look at the throughput so far: on a light sub-path that carries the light's
-/// power, whose scale is arbitrary.
+/// power, whose scale is arbitrary. The radiance scaling of a refraction is no such decay
+/// (the path's crossing back out undoes it), hence the division.
 pub fn russian_roulette(path_length: u32, weight: Rgb, sampler: &mut Sampler) -> Option<f32> {
     if path_length < ROULETTE_START {
         return Some(1.0);

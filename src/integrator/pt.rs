@@ -138,7 +138,10 @@ impl PathTracer {
             }
             let weight = sample.f * (cos / sample.pdf_w_fwd);
             throughput *= weight;
-            let Some(survive) = russian_roulette(depth, weight, sampler) else { break };
+            let Some(survive) = russian_roulette(depth, weight / sample.radiance_scale, sampler)
+            else {
+                break;
+            };
             throughput /= survive;
             if !throughput.is_finite() || throughput == Rgb::ZERO {
                 break;

@@ -65,6 +65,7 @@ pub(super) fn sample(
                 pdf_w_fwd: f_r,
                 pdf_w_rev: f_r,
                 transmission: false,
+                radiance_scale: 1.0,
             });
         }
     };
@@ -86,5 +87,6 @@ pub(super) fn sample(
         pdf_w_fwd: f_t,
         pdf_w_rev: 1.0 - f_r_rev,
         transmission: true,
+        radiance_scale: scale,
     })
 }

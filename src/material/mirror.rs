@@ -20,5 +20,6 @@ pub(super) fn sample(reflectance: Rgb, wo: Vec3) -> Option<DeltaSample> {
         pdf_w_fwd: 1.0,
         pdf_w_rev: 1.0,
         transmission: false,
+        radiance_scale: 1.0,
     })
 }

@@ -70,6 +70,12 @@ pub struct BsdfSample {
     pub pdf_w_rev: f32,
     /// Sampled from a delta lobe (mirror, smooth glass): no connection or merge can reach it.
     pub delta: bool,
+    /// The radiance scaling `(n_wo/n_wi)²` that `f` carries (a refraction in
+    /// [`TransportMode::Radiance`]; 1 otherwise). It is no loss of energy: the crossing back
+    /// out undoes it, so Russian roulette must not read it as one (divide it out of the
+    /// sample's weight first). Otherwise a view path entering glass of index 1.6 survives
+    /// with probability 1/1.6² = 0.39, and the survivors carry 2.56 times the throughput.
+    pub radiance_scale: f32,
 }
 
 /// The BSDF value and both densities of a given pair of directions.
@@ -145,35 +151,36 @@ impl<'a> Bsdf<'a> {
             return None;
         }
         let wo_l = self.shading.to_local(wo);
-        let (wi_l, f, pdf_w_fwd, pdf_w_rev, delta, transmission) = match &self.reflection {
-            Some(lobe) => {
-                // Two-sided: sample with wo mirrored above the shading frame, mirror back.
-                let flip = wo_l.z < 0.0;
-                let wo_up = if flip { flip_z(wo_l) } else { wo_l };
-                if wo_up.z <= 0.0 {
-                    return None;
-                }
-                let wi_up = lobe.sample_wi(wo_up, u_lobe, u)?;
-                // Evaluating the sampled direction (rather than a separate formula) keeps
-                // `sample` and `eval` consistent by construction.
-                let e = lobe.eval(wo_up, wi_up);
-                if e.pdf_w_fwd.is_nan() || e.pdf_w_fwd <= 0.0 {
-                    return None;
-                }
-                let wi_l = if flip { flip_z(wi_up) } else { wi_up };
-                (wi_l, e.f, e.pdf_w_fwd, e.pdf_w_rev, false, false)
-            }
-            None => {
-                let s = match *self.material {
-                    Material::Mirror { reflectance } => mirror::sample(reflectance, wo_l),
-                    Material::Dielectric { ior, tint } => {
-                        dielectric::sample(ior, tint, wo_l, cos_go > 0.0, u_lobe, mode)
+        let (wi_l, f, pdf_w_fwd, pdf_w_rev, delta, transmission, radiance_scale) =
+            match &self.reflection {
+                Some(lobe) => {
+                    // Two-sided: sample with wo mirrored above the shading frame, mirror back.
+                    let flip = wo_l.z < 0.0;
+                    let wo_up = if flip { flip_z(wo_l) } else { wo_l };
+                    if wo_up.z <= 0.0 {
+                        return None;
                     }
-                    _ => None,
-                }?;
-                (s.wi, s.f, s.pdf_w_fwd, s.pdf_w_rev, true, s.transmission)
-            }
-        };
+                    let wi_up = lobe.sample_wi(wo_up, u_lobe, u)?;
+                    // Evaluating the sampled direction (rather than a separate formula) keeps
+                    // `sample` and `eval` consistent by construction.
+                    let e = lobe.eval(wo_up, wi_up);
+                    if e.pdf_w_fwd.is_nan() || e.pdf_w_fwd <= 0.0 {
+                        return None;
+                    }
+                    let wi_l = if flip { flip_z(wi_up) } else { wi_up };
+                    (wi_l, e.f, e.pdf_w_fwd, e.pdf_w_rev, false, false, 1.0)
+                }
+                None => {
+                    let s = match *self.material {
+                        Material::Mirror { reflectance } => mirror::sample(reflectance, wo_l),
+                        Material::Dielectric { ior, tint } => {
+                            dielectric::sample(ior, tint, wo_l, cos_go > 0.0, u_lobe, mode)
+                        }
+                        _ => None,
+                    }?;
+                    (s.wi, s.f, s.pdf_w_fwd, s.pdf_w_rev, true, s.transmission, s.radiance_scale)
+                }
+            };
         let wi = self.shading.to_world(wi_l);
         // Light leaks: a shading-frame direction on the wrong side of the actual surface.
         let cos_gi = wi.dot(self.geometric_normal);
@@ -182,7 +189,7 @@ impl<'a> Bsdf<'a> {
             return None;
         }
         let f = f * self.adjoint_factor(wo, wi, mode);
-        Some(BsdfSample { wi, f, pdf_w_fwd, pdf_w_rev, delta })
+        Some(BsdfSample { wi, f, pdf_w_fwd, pdf_w_rev, delta, radiance_scale })
     }
 
     /// A rough reflectance (per channel, ≤ 1 for energy-conserving parameters) for Russian
@@ -248,6 +255,8 @@ struct DeltaSample {
     pdf_w_rev: f32,
     /// Crosses the surface (must end up on the other side of the geometric normal).
     transmission: bool,
+    /// See [`BsdfSample::radiance_scale`].
+    radiance_scale: f32,
 }
 
 /// The non-delta reflection models, in the local shading frame with `wo.z > 0` (and, for

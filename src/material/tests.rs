@@ -794,10 +794,13 @@ fn dielectric_radiance_mode_scales_refraction_by_inverse_eta_squared() {
             let expected = if outside { 1.0 / (ior * ior) } else { ior * ior };
             assert!(close_rgb(r.f, i.f * expected, 1e-5), "{r:?} {i:?}");
             assert!(close_rgb(i.f * i.wi.z.abs() / i.pdf_w_fwd, tint, 1e-5));
+            // The sample says which scaling it carries (Russian roulette divides it out).
+            assert!(close(r.radiance_scale, expected, 1e-6) && i.radiance_scale == 1.0);
             // Reflection is the same in both modes.
             let rr = bsdf.sample(wo, 0.0, Vec2::ZERO, RAD).expect("reflection");
             let ri = bsdf.sample(wo, 0.0, Vec2::ZERO, IMP).expect("reflection");
             assert_eq!(rr.f, ri.f);
+            assert_eq!((rr.radiance_scale, ri.radiance_scale), (1.0, 1.0));
         }
     }
     // Physics: in thermal equilibrium radiance is n² L0 in a medium of index n (basic radiance
