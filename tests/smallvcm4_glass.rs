@@ -58,8 +58,6 @@ fn path_tracing_keeps_every_path_through_glass() {
 }
 
 #[test]
-#[ignore = "fails until the VCM engine's camera sub-paths divide the radiance scale out of \
-            the roulette's weight (src/integrator/vcm/mod.rs, SubPath scatter)"]
 fn bidirectional_view_paths_keep_every_path_through_glass() {
     for algorithm in [Algorithm::Bpt, Algorithm::Vcm] {
         let worst = worst_pixel(algorithm);

@@ -516,7 +516,11 @@ impl VcmPass<'_> {
         state.specular &= sample.delta;
         let weight = sample.f * (cos_out / sample.pdf_w_fwd);
         state.throughput *= weight;
-        state.throughput /= russian_roulette(state.path_length, weight, sampler)?;
+        // A refraction's radiance scaling is not light lost: roulette on it would cut view
+        // paths entering glass and overweight the survivors (light sub-paths' scale is 1).
+        let survival =
+            russian_roulette(state.path_length, weight / sample.radiance_scale, sampler)?;
+        state.throughput /= survival;
         if !state.throughput.is_finite() || state.throughput == Rgb::ZERO {
             return None;
         }
