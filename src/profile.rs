@@ -15,7 +15,8 @@ use crate::render::render;
 use crate::scene::Scene;
 use crate::settings::RenderSettings;
 pub use crate::timing::{
-    finish_recording, finish_timing, start, Estimate, Kind, RecordedRays, SAMPLE_EVERY,
+    finish_recording, finish_timing, start, Estimate, Kind, RecordedRays, Timings, PREEMPTED,
+    SAMPLE_EVERY,
 };
 use rayon::prelude::*;
 use std::time::Instant;
@@ -106,8 +107,11 @@ pub struct ProfileReport {
     pub heuristics: crate::settings::Heuristics,
     /// Wall time of the timed render.
     pub render_seconds: f64,
+    /// The timed render's threads' time on the CPU, summed (`None` where the system does not
+    /// say): what the work kinds' shares are of.
+    pub cpu_seconds: Option<f64>,
     /// Phases (wall time; the light pass includes the photon-map build) and work kinds
-    /// (thread time, summed over threads; the photon-map queries include the BSDF and MIS
+    /// (thread time on the CPU, summed over threads; the photon-map queries include the BSDF and MIS
     /// work of their merges, which is also counted under those kinds).
     pub kinds: Vec<(String, Estimate)>,
     pub rays: crate::integrator::RayCounts,
@@ -121,7 +125,7 @@ pub struct ProfileReport {
 pub fn run(scene: &Scene, settings: &RenderSettings, threads: usize) -> ProfileReport {
     start(false);
     let output = render(scene, settings, &|_| {});
-    let kinds = finish_timing();
+    let timings = finish_timing();
 
     start(true);
     render(scene, settings, &|_| {});
@@ -151,7 +155,8 @@ pub fn run(scene: &Scene, settings: &RenderSettings, threads: usize) -> ProfileR
             corr_angle: settings.corr_angle,
         },
         render_seconds: output.seconds,
-        kinds: kinds.into_iter().map(|(k, e)| (k.name().to_string(), e)).collect(),
+        cpu_seconds: timings.cpu_seconds,
+        kinds: timings.kinds.into_iter().map(|(k, e)| (k.name().to_string(), e)).collect(),
         rays: output.rays,
         recorded: [
             recorded.primary.len() as u64,
@@ -207,10 +212,13 @@ impl ProfileReport {
             }
             let _ = writeln!(s);
         }
-        let thread_time = wall * self.threads as f64;
+        // Shares of the threads' time on the CPU, as a sampling profiler's: on a shared
+        // machine much of the wall time is other processes'.
+        let threads_wall = wall * self.threads as f64;
+        let thread_time = self.cpu_seconds.unwrap_or(threads_wall);
         let _ = writeln!(
             s,
-            "\nwork (thread time, 1 call in {SAMPLE_EVERY} timed)   calls    seconds   share"
+            "\nwork (thread time on the CPU, 1 call in {SAMPLE_EVERY} timed)   calls    seconds   share"
         );
         // The rows that do not overlap, then the rest: their shares add up to 100 %. The photon
         // queries contain their merges' MIS work, so they get a line of their own below.
@@ -235,7 +243,7 @@ impl ProfileReport {
         let _ = writeln!(
             s,
             "  {:<30} {:>10} {:>9.3} {:>6.1}%   (BSDFs, shading, sampling, photon queries, idle \
-             threads)",
+             threads spinning)",
             "the rest",
             "",
             other,
@@ -258,6 +266,21 @@ impl ProfileReport {
             queries.seconds,
             100.0 * queries.seconds / thread_time
         );
+        if let Some(cpu) = self.cpu_seconds {
+            let _ = writeln!(
+                s,
+                "on the CPU: {cpu:.3} s of the threads' {threads_wall:.3} s (the rest: waiting, \
+                 or other processes')"
+            );
+        }
+        let dropped: u64 = Kind::WORK.iter().map(|&k| self.kind(k).dropped).sum();
+        if dropped > 0 {
+            let _ = writeln!(
+                s,
+                "({dropped} timed calls over {} µs left out, taken for interrupted ones)",
+                PREEMPTED.as_micros()
+            );
+        }
         let r = &self.replay;
         let mrays = |n: u64, t: f64| n as f64 / t.max(1e-9) / 1e6;
         let _ = writeln!(

@@ -5,7 +5,15 @@
 //! a BSDF evaluation), so the work is *sampled*: each thread times one call in
 //! [`SAMPLE_EVERY`] of each kind and counts all of them; a kind's time is its call count times
 //! the mean of its timed calls. Phases (light pass, photon-map build, camera pass, film) are
-//! few and long, so they are timed whole. Switched off, each hook costs one relaxed atomic
+//! few and long, so they are timed whole.
+//!
+//! The clock is the wall clock, and on a shared machine a thread spends much of its wall time
+//! off the CPU (at load 7 on 2 cores a 1-thread render ran 0.16 s of its 0.45 s): a timed call
+//! the scheduler interrupts takes milliseconds instead of the 0.05–65 µs of every timed call
+//! measured, and counted 32 times it alone doubled its kind's estimate. So a timed call longer
+//! than [`PREEMPTED`] is left out (and counted: [`Estimate::dropped`]), and the shares are of
+//! the threads' time *on the CPU* ([`Timings::cpu_seconds`], from the kernel's per-thread
+//! accounting), which is also what a sampling profiler such as `perf record` divides by. Switched off, each hook costs one relaxed atomic
 //! load and a branch (a ray's timing and recording share one: [`trace`]; callgrind: 2
 //! instructions per ray); hooks sit only on calls that cost far more than that (traversal,
 //! MIS weights, photon queries) — BSDF calls are too cheap and too many, and fall into "the
@@ -20,6 +28,12 @@ use std::time::{Duration, Instant};
 
 /// One call in this many of each kind is timed.
 pub const SAMPLE_EVERY: u32 = 32;
+
+/// A timed call longer than this is taken for one the scheduler interrupted and left out of
+/// its kind's mean: 3× the longest uninterrupted call measured (65 µs, a primary packet and a
+/// photon query on smallvcm-1 at 128²), and a fraction of the scheduler's time slices (the
+/// interrupted calls measured took 2.8–2.9 ms).
+pub const PREEMPTED: Duration = Duration::from_micros(200);
 
 /// What a render spends its time on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,12 +102,16 @@ struct Tally {
     items: u64,
     timed_calls: u64,
     timed: Duration,
+    /// Timed calls longer than [`PREEMPTED`], left out.
+    dropped: u64,
 }
 
 #[derive(Default)]
 struct Local {
     tallies: [Tally; KINDS],
     rays: RecordedRays,
+    /// The thread's CPU time when the run started, then (at [`stop`]) what it spent since.
+    cpu: Option<Duration>,
 }
 
 /// The rays of a recording run, by kind.
@@ -154,8 +172,12 @@ fn timed<R>(kind: Kind, f: impl FnOnce() -> R) -> R {
     LOCAL.with(|l| {
         let mut l = l.borrow_mut();
         let tally = &mut l.tallies[kind as usize];
-        tally.timed_calls += 1;
-        tally.timed += elapsed;
+        if elapsed > PREEMPTED && !kind.is_phase() {
+            tally.dropped += 1;
+        } else {
+            tally.timed_calls += 1;
+            tally.timed += elapsed;
+        }
     });
     out
 }
@@ -177,6 +199,16 @@ fn timer_cost() -> Duration {
         }
         best
     })
+}
+
+/// The calling thread's CPU time so far, from the kernel's scheduler statistics (Linux;
+/// `None` elsewhere). The kernel brings a running thread's figure up to date only at its
+/// scheduling events, up to a tick (1–4 ms) late; yielding first is such an event.
+fn thread_cpu_time() -> Option<Duration> {
+    std::thread::yield_now();
+    let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns = stat.split_whitespace().next()?.parse().ok()?;
+    Some(Duration::from_nanos(ns))
 }
 
 /// Adds `n` processed items (e.g. the photons of a build) to `kind`'s tally, if timing.
@@ -209,8 +241,12 @@ pub fn record_primary(rays: &[Ray]) {
 
 /// Starts timing (`record == false`) or recording, clearing what earlier runs left.
 pub fn start(record: bool) {
-    rayon::broadcast(|_| LOCAL.with(|l| *l.borrow_mut() = Local::default()));
-    LOCAL.with(|l| *l.borrow_mut() = Local::default());
+    let reset = || {
+        let cpu = thread_cpu_time();
+        LOCAL.with(|l| *l.borrow_mut() = Local { cpu, ..Local::default() })
+    };
+    rayon::broadcast(|_| reset());
+    reset();
     if let Ok(mut c) = COLLECTED.lock() {
         c.clear();
     }
@@ -222,7 +258,8 @@ pub fn start(record: bool) {
 fn stop() -> Vec<Local> {
     MODE.store(OFF, Ordering::SeqCst);
     let gather = || {
-        let local = LOCAL.with(|l| std::mem::take(&mut *l.borrow_mut()));
+        let mut local = LOCAL.with(|l| std::mem::take(&mut *l.borrow_mut()));
+        local.cpu = local.cpu.zip(thread_cpu_time()).map(|(start, now)| now.saturating_sub(start));
         if let Ok(mut c) = COLLECTED.lock() {
             c.push(local);
         }
@@ -239,30 +276,49 @@ pub struct Estimate {
     /// Items processed, where counted (photons for the photon-map build), else 0.
     pub items: u64,
     pub seconds: f64,
+    /// Timed calls left out as interrupted (longer than [`PREEMPTED`]).
+    pub dropped: u64,
 }
 
-/// Stops timing and returns the estimate per kind, in [`Kind`] order.
-pub fn finish_timing() -> Vec<(Kind, Estimate)> {
+/// What a timing run measured.
+#[derive(Debug, Clone, Default)]
+pub struct Timings {
+    /// The estimate per kind, in [`Kind`] order.
+    pub kinds: Vec<(Kind, Estimate)>,
+    /// The time the run's threads spent on the CPU, summed (`None` where the system does not
+    /// say).
+    pub cpu_seconds: Option<f64>,
+}
+
+/// Stops timing and returns what it measured.
+pub fn finish_timing() -> Timings {
     let locals = stop();
+    // A thread gathered twice (the calling thread, when it is in the pool) has no second figure.
+    let cpu: Vec<f64> = locals.iter().filter_map(|l| l.cpu.map(|d| d.as_secs_f64())).collect();
+    let cpu_seconds = (!cpu.is_empty()).then(|| cpu.iter().sum());
     let all = Kind::PHASES.iter().chain(Kind::WORK.iter()).copied();
-    all.map(|kind| {
-        let mut total = Tally::default();
-        for l in &locals {
-            let t = l.tallies[kind as usize];
-            total.calls += t.calls;
-            total.items += t.items;
-            total.timed_calls += t.timed_calls;
-            total.timed += t.timed;
-        }
-        let mean = if total.timed_calls > 0 {
-            total.timed.as_secs_f64() / total.timed_calls as f64
-        } else {
-            0.0
-        };
-        let seconds = mean * total.calls as f64;
-        (kind, Estimate { calls: total.calls, items: total.items, seconds })
-    })
-    .collect()
+    let kinds = all
+        .map(|kind| {
+            let mut total = Tally::default();
+            for l in &locals {
+                let t = l.tallies[kind as usize];
+                total.calls += t.calls;
+                total.items += t.items;
+                total.timed_calls += t.timed_calls;
+                total.timed += t.timed;
+                total.dropped += t.dropped;
+            }
+            let mean = if total.timed_calls > 0 {
+                total.timed.as_secs_f64() / total.timed_calls as f64
+            } else {
+                0.0
+            };
+            let seconds = mean * total.calls as f64;
+            let (calls, items, dropped) = (total.calls, total.items, total.dropped);
+            (kind, Estimate { calls, items, seconds, dropped })
+        })
+        .collect();
+    Timings { kinds, cpu_seconds }
 }
 
 /// Stops recording and returns every thread's rays.

@@ -22,7 +22,7 @@ fn profiling_is_faithful() {
     let plain = render::render(&scene, &settings, &|_| {}).film.mean();
     profile::start(false);
     let timed = render::render(&scene, &settings, &|_| {}).film.mean();
-    let kinds = profile::finish_timing();
+    let kinds = profile::finish_timing().kinds;
     profile::start(true);
     let recorded_run = render::render(&scene, &settings, &|_| {});
     let rays = profile::finish_recording();
