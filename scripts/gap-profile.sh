@@ -33,7 +33,8 @@
 #     samples in intersection: in libembree3/4 for ovcm, in GeometryList::*,
 #     Triangle::*, Sphere::* and AbstractGeometry::IntersectP for SmallVCM. The wrapper's own
 #     code (building an RTCRay, reading the hit) is inlined into ovcm and counts as ovcm's.
-#     `ovcm profile`'s sampled Embree share at the same settings is printed beside it.
+#     `ovcm profile`'s sampled Embree share (of the thread's time on the CPU, as perf's) at
+#     the same settings is printed beside it.
 # The table: ovcm / SmallVCM = Embree part + ours, where the Embree part is ovcm's time in
 # Embree over SmallVCM's whole time (what ovcm would take if its own code were free), and the
 # cost per ray of Embree against SmallVCM's brute force.
@@ -243,7 +244,7 @@ for scene in scenes:
                          o_sec=min(ot), o_share=median(of), s_sec=min(st),
                          s_share=median(sf),
                          o_rays=o_rays, s_rays=s_rays,
-                         profile_share=embree_s / p["render_seconds"],
+                         profile_share=embree_s / (p["cpu_seconds"] or p["render_seconds"]),
                          profile_ratio=p["render_seconds"] / sum(
                              p["replay"][k] for k in ("closest_seconds", "occlusion_seconds",
                                                       "primary_seconds"))))

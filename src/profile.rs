@@ -111,8 +111,8 @@ pub struct ProfileReport {
     /// say): what the work kinds' shares are of.
     pub cpu_seconds: Option<f64>,
     /// Phases (wall time; the light pass includes the photon-map build) and work kinds
-    /// (thread time on the CPU, summed over threads; the photon-map queries include the BSDF and MIS
-    /// work of their merges, which is also counted under those kinds).
+    /// (thread time on the CPU, summed over threads; the photon-map queries include the BSDF
+    /// and MIS work of their merges, which is also counted under those kinds).
     pub kinds: Vec<(String, Estimate)>,
     pub rays: crate::integrator::RayCounts,
     /// Rays the recording run traced (they must equal `rays`).

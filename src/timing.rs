@@ -4,8 +4,13 @@
 //! Timing every call would distort what it measures (an `Instant` pair costs about as much as
 //! a BSDF evaluation), so the work is *sampled*: each thread times one call in
 //! [`SAMPLE_EVERY`] of each kind and counts all of them; a kind's time is its call count times
-//! the mean of its timed calls. Phases (light pass, photon-map build, camera pass, film) are
-//! few and long, so they are timed whole.
+//! the mean of its timed calls, each less what timing it adds (calibrated once, by `timer_cost`).
+//! Phases (light pass, photon-map build, camera pass, film) are few and long, so they are
+//! timed whole. Switched off, each hook costs one relaxed atomic load and a branch (a ray's
+//! timing and recording share one: [`trace`]; callgrind: 2 instructions per ray); hooks sit
+//! only on calls that cost far more than that (traversal, MIS weights, photon queries) — BSDF
+//! calls are too cheap and too many, and fall into "the rest". A recording run instead keeps
+//! every ray traced, for the profile's replay through Embree alone.
 //!
 //! The clock is the wall clock, and on a shared machine a thread spends much of its wall time
 //! off the CPU (at load 7 on 2 cores a 1-thread render ran 0.16 s of its 0.45 s): a timed call
@@ -13,12 +18,7 @@
 //! measured, and counted 32 times it alone doubled its kind's estimate. So a timed call longer
 //! than [`PREEMPTED`] is left out (and counted: [`Estimate::dropped`]), and the shares are of
 //! the threads' time *on the CPU* ([`Timings::cpu_seconds`], from the kernel's per-thread
-//! accounting), which is also what a sampling profiler such as `perf record` divides by. Switched off, each hook costs one relaxed atomic
-//! load and a branch (a ray's timing and recording share one: [`trace`]; callgrind: 2
-//! instructions per ray); hooks sit only on calls that cost far more than that (traversal,
-//! MIS weights, photon queries) — BSDF calls are too cheap and too many, and fall into "the
-//! rest". A recording run instead keeps every ray traced, for the profile's replay through
-//! Embree alone.
+//! accounting), which is also what a sampling profiler such as `perf record` divides by.
 
 use crate::embree::Ray;
 use std::cell::RefCell;
@@ -182,22 +182,45 @@ fn timed<R>(kind: Kind, f: impl FnOnce() -> R) -> R {
     out
 }
 
-/// What timing an empty call measures (the clock's own cost), subtracted from every timed
-/// call; measured once.
+/// What timing a call adds to its measured time, subtracted from every timed call; measured
+/// once. More than the clock's own cost (an empty pair of reads, 18 ns on the 2-core Xeon):
+/// the reads are ordered (`lfence; rdtsc`), so a timed call is measured from start to finish,
+/// whereas untimed, its tail overlaps the independent code after it, and only what it adds
+/// to the thread's time is its cost (what a sampling profiler sees). Calibrated on chains of
+/// dependent multiply-adds half a ray query long: the mean timed chain, one in two, against
+/// the time per chain of untimed ones (76 against 48 ns: 29 ns), the best of a few rounds, as
+/// an interrupted round only gets longer.
 fn timer_cost() -> Duration {
     static COST: std::sync::OnceLock<Duration> = std::sync::OnceLock::new();
     *COST.get_or_init(|| {
-        const N: u32 = 2000;
-        let mut best = Duration::MAX;
-        for _ in 0..5 {
-            let mut total = Duration::ZERO;
-            for _ in 0..N {
-                let start = Instant::now();
-                total += std::hint::black_box(start).elapsed();
+        const N: u32 = 256;
+        let chain = |seed: u64| {
+            let mut x = std::hint::black_box(seed);
+            for i in 0..64 {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(std::hint::black_box(i));
             }
-            best = best.min(total / N);
+            x
+        };
+        let (mut untimed, mut timed) = (Duration::MAX, Duration::MAX);
+        for _ in 0..20 {
+            let start = Instant::now();
+            let mut x = 0;
+            for i in 0..2 * N {
+                x ^= chain(u64::from(i));
+            }
+            std::hint::black_box(x);
+            untimed = untimed.min(start.elapsed() / (2 * N));
+            let mut total = Duration::ZERO;
+            for i in 0..N {
+                x ^= chain(u64::from(i));
+                let start = Instant::now();
+                x ^= std::hint::black_box(chain(u64::from(i)));
+                total += start.elapsed();
+            }
+            std::hint::black_box(x);
+            timed = timed.min(total / N);
         }
-        best
+        timed.saturating_sub(untimed)
     })
 }
 

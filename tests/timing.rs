@@ -1,8 +1,8 @@
-//! The profile's shares on a workload of known split: half its work inside a timed kind, half
+//! The profile's shares on workloads of known split: half their work inside a timed kind, half
 //! outside. Ratios of CPU time, so a loaded machine (whose preemptions the timing must leave
 //! out) does not move them.
 
-use ovcm::timing::{self as profile, Kind};
+use ovcm::timing::{self, Kind};
 use std::hint::black_box;
 
 /// About `n` dependent multiply-adds: the same work inside the timed kind and outside it.
@@ -14,23 +14,32 @@ fn busy(n: u64) -> u64 {
     x
 }
 
+/// The timed kind's share of the thread's CPU time, `calls` calls of `busy(work)` timed, as
+/// many not.
+fn timed_share(calls: u64, work: u64) -> f64 {
+    timing::start(false);
+    let mut sink = 0;
+    for _ in 0..calls {
+        sink ^= timing::time(Kind::Mis, || busy(work));
+        sink ^= busy(work);
+    }
+    black_box(sink);
+    let timings = timing::finish_timing();
+    let mis = timings.kinds.iter().find(|(k, _)| *k == Kind::Mis).unwrap().1;
+    assert_eq!(mis.calls, calls);
+    mis.seconds / timings.cpu_seconds.expect("the thread's CPU time (Linux)")
+}
+
 // One test: the profiler's switches are process-wide.
 #[test]
 fn timed_share_of_a_known_split() {
-    // Calls of a few µs: far longer than a clock read, far shorter than profile::PREEMPTED.
-    const CALLS: u64 = 20_000;
-    const WORK: u64 = 2_000;
-    profile::start(false);
-    let mut sink = 0;
-    for _ in 0..CALLS {
-        sink ^= profile::time(Kind::Mis, || busy(WORK));
-        sink ^= busy(WORK);
-    }
-    black_box(sink);
-    let timings = profile::finish_timing();
-    let mis = timings.kinds.iter().find(|(k, _)| *k == Kind::Mis).unwrap().1;
-    assert_eq!(mis.calls, CALLS);
-    let cpu = timings.cpu_seconds.expect("the thread's CPU time (Linux)");
-    let share = mis.seconds / cpu;
-    assert!((share - 0.5).abs() < 0.06, "timed share {share:.3} of a 0.5 split ({mis:?}, {cpu} s)");
+    // Calls of a few µs: far longer than a clock read, far shorter than timing::PREEMPTED.
+    let long = timed_share(20_000, 2_000);
+    assert!((long - 0.5).abs() < 0.05, "timed share {long:.3} of a 0.5 split, long calls");
+    // Calls of about 20 ns (a ray query takes 50-100): the clock's cost and its ordering matter as
+    // much as the calls (subtracting only an empty pair's cost gave 0.80-0.90 of this split;
+    // calibrated, 0.41-0.45). The hook of every untimed call is in the thread's time but in
+    // no timed call, so the share comes out under 0.5.
+    let short = timed_share(1_000_000, 30);
+    assert!((short - 0.45).abs() < 0.09, "timed share {short:.3} of a 0.5 split, short calls");
 }
