@@ -9,14 +9,16 @@
 //! jittered camera rays per pixel ([`IterationPass::merge_probe`]); each layer is the mean
 //! over the probes that gave a value, 0 where none did.
 
+use crate::colormap::viridis;
 use crate::embree::Ray;
-use crate::image_io::ExtraChannel;
+use crate::image_io::{self, ExtraChannel, ImageError};
 use crate::integrator::{Algorithm, Integrator, MergeProbe, RayCounts};
 use crate::sampling::{Sampler, Stream};
 use crate::scene::Scene;
 use crate::settings::RenderSettings;
 use glam::Vec2;
 use rayon::prelude::*;
+use std::path::{Path, PathBuf};
 
 /// A family of layers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -29,11 +31,95 @@ pub enum Aov {
     /// over the whole view sub-path, `reuse.min`: the smallest such factor among its vertices
     /// that can merge, and `reuse.mean`: the mean factor of the merges the render makes along
     /// it, weighted by their contributions (where OVCM acts: deeper vertices, not the first).
+    /// Each also as a false-colour PNG beside the EXR (`STEM.reuse-mean.png`, …): 0 purple to
+    /// 1 yellow, `reuse.min` on a log scale from 1/nΦ; black where no probe gave a value.
     Reuse,
 }
 
 /// Probes per pixel.
 pub const DEFAULT_SAMPLES: u32 = 4;
+
+/// The layers that also get a false-colour PNG beside the EXR: the reuse factors, n/nΦ between
+/// 1/nΦ and 1. The footprints get none: their areas span more orders of magnitude across a
+/// scene than one colour scale shows.
+const PREVIEWED: [&str; 3] = ["reuse.Y", "reuse.min", "reuse.mean"];
+
+/// Where the PNG preview of layer `name` of the image `output` goes: beside it, as
+/// `STEM.reuse-mean.png` for `STEM.exr`'s `reuse.mean`.
+pub fn preview_path(output: &Path, name: &str) -> PathBuf {
+    let stem = output.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    output.with_file_name(format!("{stem}.{}.png", name.replace('.', "-")))
+}
+
+/// The PNG previews a render with `aovs` writes beside `output`.
+pub fn preview_paths(output: &Path, aovs: &[Aov]) -> Vec<PathBuf> {
+    if aovs.contains(&Aov::Reuse) {
+        PREVIEWED.iter().map(|name| preview_path(output, name)).collect()
+    } else {
+        Vec::new()
+    }
+}
+
+/// How a preview maps n/nΦ to the colour map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PreviewScale {
+    /// 0 → 0, 1 → 1: for the mean factors (`reuse.Y`, `reuse.mean`), where "half the merges'
+    /// contribution at a tenth of nΦ" should look different from "all of it at nΦ".
+    Linear,
+    /// 1/nΦ → 0, 1 → 1, every decade the same share: for `reuse.min`, whose smallest factors
+    /// lie decades below nΦ.
+    Log,
+}
+
+impl PreviewScale {
+    /// The scale of layer `name`'s preview.
+    pub fn of(name: &str) -> PreviewScale {
+        if name == "reuse.min" {
+            PreviewScale::Log
+        } else {
+            PreviewScale::Linear
+        }
+    }
+}
+
+/// False-colour 8-bit sRGB pixels of reuse factors over nΦ (`light_paths`) on `scale`: a merge
+/// counted as a connection (1/nΦ) dark purple, plain VCM's nΦ (1) yellow. Pixels where no probe
+/// gave a value (0) are black, apart from the colour map.
+pub fn reuse_false_colour(values: &[f32], light_paths: usize, scale: PreviewScale) -> Vec<u8> {
+    let decades = (light_paths.max(2) as f32).ln();
+    values
+        .iter()
+        .flat_map(|&v| {
+            if !(v > 0.0 && v.is_finite()) {
+                [0, 0, 0]
+            } else if scale == PreviewScale::Log {
+                viridis(1.0 + v.ln() / decades)
+            } else {
+                viridis(v)
+            }
+        })
+        .collect()
+}
+
+/// Writes the PNG previews of the reuse layers among `layers` (a `width` × `height` image's,
+/// rendered with `light_paths` light sub-paths an iteration) beside `output`; returns their
+/// paths.
+pub fn write_previews(
+    output: &Path,
+    layers: &[ExtraChannel],
+    (width, height): (u32, u32),
+    light_paths: usize,
+) -> Result<Vec<PathBuf>, ImageError> {
+    let mut written = Vec::new();
+    for layer in layers.iter().filter(|l| PREVIEWED.contains(&l.name.as_str())) {
+        let path = preview_path(output, &layer.name);
+        let scale = PreviewScale::of(&layer.name);
+        let pixels = reuse_false_colour(&layer.values, light_paths, scale);
+        image_io::write_png_srgb8(&path, width, height, &pixels)?;
+        written.push(path);
+    }
+    Ok(written)
+}
 
 /// Whether `algorithm` can give the layers of `aovs`: only merging algorithms have photons
 /// to probe.

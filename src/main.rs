@@ -223,7 +223,9 @@ struct RenderArgs {
     /// Extra EXR layers from a probe pass after the render (merging algorithms):
     /// `footprint` (footprint.view, footprint.photon: A_X and the nearest photon's A_Y at the
     /// first vertex that can merge), `reuse` (reuse.Y: that merge's reuse factor / nΦ;
-    /// reuse.min and reuse.mean over the whole view path).
+    /// reuse.min and reuse.mean over the whole view path; each also as a false-colour PNG beside
+    /// the EXR, STEM.reuse-mean.png etc., 0 purple to 1 yellow, reuse.min on a log scale from
+    /// 1/nΦ).
     #[arg(help_heading = "Diagnostics", long, value_delimiter = ',')]
     aov: Vec<ovcm::aov::Aov>,
     /// Jittered probes per pixel for `--aov`.
@@ -518,6 +520,8 @@ fn run_render(args: RenderArgs) -> CliResult<Finished> {
     if let Some(stats) = &args.stats_json {
         outputs.push(("--stats-json", stats.as_path()));
     }
+    let previews = ovcm::aov::preview_paths(&output, &args.aov);
+    outputs.extend(previews.iter().map(|p| ("an --aov preview PNG", p.as_path())));
     if let Some(resume) = &args.resume {
         // Resuming overwrites the checkpoint it continues (its purpose), no other output.
         ovcm::files::check_not_inputs(&outputs, &[("the --resume checkpoint", resume.as_path())])?;
@@ -642,7 +646,9 @@ fn run_render(args: RenderArgs) -> CliResult<Finished> {
                 args.aov_samples,
             )
         })?;
-        image_io::write_exr_with_channels(&output, &image, &metadata, &layers)
+        image_io::write_exr_with_channels(&output, &image, &metadata, &layers)?;
+        let light_paths = settings.light_paths.unwrap_or(width as usize * height as usize);
+        ovcm::aov::write_previews(&output, &layers, (width, height), light_paths).map(|_| ())
     } else {
         image_io::write_exr(&output, &image, &metadata)
     }?;
@@ -667,6 +673,10 @@ fn run_render(args: RenderArgs) -> CliResult<Finished> {
         say!("wrote {}, {} and {}", output.display(), png.display(), checkpoint_path.display());
     } else {
         say!("wrote {} and {}", output.display(), png.display());
+    }
+    if !previews.is_empty() {
+        let names: Vec<String> = previews.iter().map(|p| p.display().to_string()).collect();
+        say!("wrote the --aov previews {}", names.join(", "));
     }
     if interrupted {
         eprintln!(

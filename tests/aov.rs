@@ -139,6 +139,12 @@ fn cli_writes_the_layers_into_the_exr() {
     for name in ["R", "G", "B", "footprint.view", "footprint.photon", "reuse.Y", "reuse.min"] {
         assert!(names.iter().any(|n| n == name), "{name} missing from {names:?}");
     }
+    for layer in ["reuse-Y", "reuse-min", "reuse-mean"] {
+        let preview = dir.path().join(format!("a.{layer}.png"));
+        let decoder = png::Decoder::new(std::fs::File::open(&preview).expect("a preview PNG"));
+        let info = decoder.read_info().unwrap().info().clone();
+        assert_eq!((info.width, info.height), (16, 16), "{}", preview.display());
+    }
     let bad = Command::new(env!("CARGO_BIN_EXE_ovcm"))
         .args(["render", "cornell-box", "--algo", "bpt", "--spp", "1", "--aov", "reuse", "-o"])
         .arg(dir.path().join("b.exr"))
@@ -198,4 +204,32 @@ fn the_whole_path_layers_show_where_ovcm_acts() {
         "deeper vertices must show OVCM's lower reuse: min {min_mean} vs first {first_mean}"
     );
     assert!(mean.iter().zip(min).all(|(&m, &lo)| m == 0.0 || m >= lo - 1e-5 || lo == 0.0));
+}
+
+#[test]
+fn reuse_previews_map_one_over_n_phi_and_one_to_the_ends_of_the_colour_map() {
+    use ovcm::aov::PreviewScale;
+    use ovcm::colormap::viridis;
+    let light_paths = 10_000;
+    let values = [1.0, 1.0 / light_paths as f32, 0.01, 0.5, 0.0, f32::NAN];
+    let colours = |scale| {
+        let pixels = aov::reuse_false_colour(&values, light_paths, scale);
+        (0..values.len()).map(|i| [pixels[3 * i], pixels[3 * i + 1], pixels[3 * i + 2]]).collect()
+    };
+    let log: Vec<[u8; 3]> = colours(PreviewScale::Log);
+    assert_eq!(log[0], viridis(1.0), "plain VCM's nΦ is the top");
+    assert_eq!(log[1], viridis(0.0), "a merge counted once is the bottom");
+    assert_eq!(log[2], viridis(0.5), "0.01 is two of the four decades below 1");
+    assert_eq!(&log[4..], &[[0, 0, 0]; 2], "no probe: black, off the colour map");
+    let linear: Vec<[u8; 3]> = colours(PreviewScale::Linear);
+    assert_eq!(linear[0], viridis(1.0));
+    assert_eq!(linear[3], viridis(0.5));
+    assert_eq!(&linear[4..], &[[0, 0, 0]; 2]);
+    assert_eq!(PreviewScale::of("reuse.min"), PreviewScale::Log);
+    assert_eq!(PreviewScale::of("reuse.mean"), PreviewScale::Linear);
+    let out = std::path::Path::new("renders/veach.exr");
+    let mean = aov::preview_path(out, "reuse.mean");
+    assert_eq!(mean, std::path::Path::new("renders/veach.reuse-mean.png"));
+    assert!(aov::preview_paths(out, &[Aov::Footprint]).is_empty());
+    assert_eq!(aov::preview_paths(out, &[Aov::Reuse]).len(), 3);
 }
