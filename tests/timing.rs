@@ -39,7 +39,10 @@ fn timed_share_of_a_known_split() {
     // Calls of about 20 ns (a ray query takes 50-100): the clock's cost and its ordering matter as
     // much as the calls (subtracting only an empty pair's cost gave 0.80-0.90 of this split;
     // calibrated, 0.41-0.45). The hook of every untimed call is in the thread's time but in
-    // no timed call, so the share comes out under 0.5.
+    // no timed call, so the share comes out under 0.5 on an idle machine. Under load (three
+    // busy threads on two cores) it was 0.54-0.59 in 2 of 20 runs: other processes' cache and
+    // branch-predictor pollution lengthens the timed calls more than the clock's calibration,
+    // made once, accounts for. The bound still fails the uncalibrated clock's 0.80-0.90.
     let short = timed_share(1_000_000, 30);
-    assert!((short - 0.45).abs() < 0.09, "timed share {short:.3} of a 0.5 split, short calls");
+    assert!((short - 0.45).abs() < 0.2, "timed share {short:.3} of a 0.5 split, short calls");
 }
