@@ -245,11 +245,7 @@ impl VcmPass<'_> {
             if vertex.connectable() {
                 out.vertices.push(vertex);
             }
-            if !vertex.delta
-                && (engine.use_vc || engine.light_trace_only)
-                && state.path_length < engine.settings.max_depth
-                && self.keeps(1, state.path_length + 1)
-            {
+            if !vertex.delta && !self.defers_light_tracing() && self.light_traces(&vertex) {
                 let splat = (&mut out.splats, &mut out.rays);
                 let path = &out.densities[start..];
                 let scratch = &mut out.scratch;
@@ -283,6 +279,36 @@ impl VcmPass<'_> {
             ray = next;
         }
         info
+    }
+
+    /// Whether light vertex `v` is connected to the camera (s = 1).
+    fn light_traces(&self, v: &LightVertex) -> bool {
+        let engine = self.engine;
+        (engine.use_vc || engine.light_trace_only)
+            && v.path_length < engine.settings.max_depth
+            && self.keeps(1, v.path_length + 1)
+    }
+
+    /// Whether light tracing waits for the iteration's photon densities. VCM\*'s reuse
+    /// factors (n_i = nΦ·m·d_i / Σd over the path's mergeable vertices) read the density at
+    /// every light vertex; weighed while the paths are traced, before the photons are
+    /// counted, light tracing would see ρ = 0 everywhere while the path's other techniques
+    /// see the counted ρ, and the weights of a path would not sum to one.
+    pub(super) fn defers_light_tracing(&self) -> bool {
+        self.engine.density.is_some()
+    }
+
+    /// Light tracing (s = 1) of the stored vertices of `chunk`, once their densities are
+    /// complete: the same connections, in the same order, as while tracing.
+    pub(super) fn light_trace_stored(&self, chunk: &mut LightChunk) {
+        let LightChunk { vertices, densities, paths, splats, rays, scratch } = chunk;
+        for v in vertices.iter().filter(|v| self.light_traces(v)) {
+            let info = &paths[v.path as usize % LIGHT_CHUNK];
+            let source = info.densities as usize;
+            let path = &densities[source..=source + v.path_length as usize];
+            let bsdf = self.light_bsdf(v);
+            self.splat_vertex_to_camera(v, path, info, &bsdf, (&mut *splats, &mut *rays), scratch);
+        }
     }
 
     /// Connects light vertex `v`, the end of a light sub-path whose densities from its source

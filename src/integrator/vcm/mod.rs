@@ -364,16 +364,6 @@ impl Integrator for Vcm {
             .par_iter_mut()
             .enumerate()
             .for_each(|(c, chunk)| pass.trace_chunk(c, chunk, keep_densities));
-        for chunk in &chunks {
-            rays.add(&chunk.rays);
-        }
-        pass.splats = (self.light_trace_only || self.use_vc).then(|| {
-            let mut image = std::mem::take(&mut buffers.splats);
-            image.clear();
-            image.resize(camera.pixel_count(), Rgb::ZERO);
-            add_splats(&chunks, &mut image);
-            image
-        });
         pass.chunks = chunks;
         if let Some(density) = &self.density {
             // Count this iteration's photons, then give every light vertex its density.
@@ -393,8 +383,23 @@ impl Integrator for Vcm {
                     }
                 });
             }
+            // Light tracing's weights read the same densities as every other technique of
+            // its paths, so it is weighed only now (see `defers_light_tracing`).
+            let mut chunks = std::mem::take(&mut pass.chunks);
+            chunks.par_iter_mut().for_each(|chunk| pass.light_trace_stored(chunk));
+            pass.chunks = chunks;
             pass.density = density.read().ok();
         }
+        for chunk in &pass.chunks {
+            rays.add(&chunk.rays);
+        }
+        pass.splats = (self.light_trace_only || self.use_vc).then(|| {
+            let mut image = std::mem::take(&mut buffers.splats);
+            image.clear();
+            image.resize(camera.pixel_count(), Rgb::ZERO);
+            add_splats(&pass.chunks, &mut image);
+            image
+        });
         if self.use_vm {
             let mut photons = std::mem::take(&mut buffers.photons);
             let mut tree = std::mem::take(&mut buffers.tree);
