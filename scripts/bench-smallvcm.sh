@@ -39,16 +39,8 @@
 # Both renderers use their defaults otherwise: one light sub-path per pixel per iteration,
 # merge radius 0.003 of the geometry's bounding-sphere radius, alpha 0.75.
 set -euo pipefail
-
-die() {
-    echo "bench-smallvcm: $*" >&2
-    exit 2
-}
-
-usage() {
-    sed -n '2,/^set -euo/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//' >&2
-    exit 2
-}
+# shellcheck source=lib/cli.sh
+. "$(dirname "$0")/lib/cli.sh"
 
 [ $# -ge 1 ] || usage
 case "$1" in -h | --help) usage ;; esac
@@ -77,9 +69,7 @@ while [ $# -gt 0 ]; do
     esac
     shift 2
 done
-for n in "$SIZE" "$ITERATIONS" "$THREADS" "$RUNS"; do
-    [[ $n =~ ^[1-9][0-9]*$ ]] || die "'$n' is not a positive whole number"
-done
+require_positive_integers "$SIZE" "$ITERATIONS" "$THREADS" "$RUNS"
 for s in $SCENES; do
     case "$s" in 1 | 4) ;; *) die "scene '$s': ovcm has versions of SmallVCM's scenes 1 and 4 only" ;; esac
 done
@@ -96,13 +86,7 @@ fi
 command -v g++ >/dev/null || die "g++ is missing (Debian: apt-get install g++)"
 command -v python3 >/dev/null || die "python3 is missing (it reads the timings and the comparisons)"
 
-REPO=$(cd "$(dirname "$0")/.." && pwd)
-if [ -z "${OVCM:-}" ]; then
-    (cd "$REPO" && cargo build --release --quiet)
-    OVCM=$REPO/target/release/ovcm
-fi
-[ -x "$OVCM" ] || die "ovcm binary '$OVCM' is not executable"
-export OVCM_SCENES=$REPO/scenes
+find_ovcm
 
 WORK=$(mktemp -d "${TMPDIR:-/tmp}/bench-smallvcm.XXXXXX")
 cleanup() {

@@ -39,16 +39,8 @@
 # Embree over SmallVCM's whole time (what ovcm would take if its own code were free), and the
 # cost per ray of Embree against SmallVCM's brute force.
 set -euo pipefail
-
-die() {
-    echo "gap-profile: $*" >&2
-    exit 2
-}
-
-usage() {
-    sed -n '2,/^set -euo/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//' >&2
-    exit 2
-}
+# shellcheck source=lib/cli.sh
+. "$(dirname "$0")/lib/cli.sh"
 
 [ $# -ge 1 ] || usage
 case "$1" in -h | --help) usage ;; esac
@@ -73,21 +65,13 @@ while [ $# -gt 0 ]; do
     esac
     shift 2
 done
-for n in "$SIZE" "$TIME_SIZE" "$TIME_ITERATIONS" "$RUNS"; do
-    [[ $n =~ ^[1-9][0-9]*$ ]] || die "'$n' is not a positive whole number"
-done
+require_positive_integers "$SIZE" "$TIME_SIZE" "$TIME_ITERATIONS" "$RUNS"
 [ -x "$SVCM" ] || die "'$SVCM' is not an executable (see --help for how to build it)"
 command -v valgrind >/dev/null || die "valgrind is missing (Debian: apt-get install valgrind)"
 command -v perf >/dev/null || die "perf is missing (Debian: apt-get install linux-perf)"
 command -v python3 >/dev/null || die "python3 is missing"
 
-REPO=$(cd "$(dirname "$0")/.." && pwd)
-if [ -z "${OVCM:-}" ]; then
-    (cd "$REPO" && cargo build --release --quiet)
-    OVCM=$REPO/target/release/ovcm
-fi
-[ -x "$OVCM" ] || die "ovcm binary '$OVCM' is not executable"
-export OVCM_SCENES=$REPO/scenes
+find_ovcm
 WORK=$(mktemp -d "${TMPDIR:-/tmp}/gap-profile.XXXXXX")
 trap 'rm -rf "$WORK"' EXIT
 

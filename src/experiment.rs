@@ -711,8 +711,8 @@ fn run_scene(
             std::io::Write::write_all(w, text.as_bytes())
         })?;
     }
-    let light_paths =
-        config.heuristics.light_paths.unwrap_or(width as usize * height as usize).max(1);
+    let pixels = width as usize * height as usize;
+    let light_paths = crate::settings::light_path_count(config.heuristics.light_paths, pixels);
     Ok(SceneReport {
         name,
         width,

@@ -647,7 +647,8 @@ fn run_render(args: RenderArgs) -> CliResult<Finished> {
             )
         })?;
         image_io::write_exr_with_channels(&output, &image, &metadata, &layers)?;
-        let light_paths = settings.light_paths.unwrap_or(width as usize * height as usize);
+        let pixels = width as usize * height as usize;
+        let light_paths = ovcm::settings::light_path_count(settings.light_paths, pixels);
         ovcm::aov::write_previews(&output, &layers, (width, height), light_paths).map(|_| ())
     } else {
         image_io::write_exr(&output, &image, &metadata)

@@ -140,10 +140,10 @@ pub fn run(scene: &Scene, settings: &RenderSettings, threads: usize) -> ProfileR
         threads,
         seed: settings.seed,
         max_depth: settings.max_depth,
-        light_paths: settings
-            .light_paths
-            .unwrap_or(settings.width as usize * settings.height as usize)
-            .max(1),
+        light_paths: crate::settings::light_path_count(
+            settings.light_paths,
+            settings.width as usize * settings.height as usize,
+        ),
         heuristics: crate::settings::Heuristics {
             light_paths: settings.light_paths,
             radius: settings.radius,

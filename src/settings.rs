@@ -102,6 +102,12 @@ pub struct RenderSettings {
     pub connection_packets: bool,
 }
 
+/// Light sub-paths an iteration: `light_paths` if given (`--light-paths`), else one per pixel
+/// of an image of `pixels` pixels (nΦ of the merges' reuse), at least 1.
+pub fn light_path_count(light_paths: Option<usize>, pixels: usize) -> usize {
+    light_paths.unwrap_or(pixels).max(1)
+}
+
 impl RenderSettings {
     /// tan θ of `corr_angle`.
     pub fn corr_tan_angle(&self) -> f32 {

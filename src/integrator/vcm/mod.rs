@@ -335,7 +335,8 @@ impl Integrator for Vcm {
         iteration: u32,
         rays: &mut RayCounts,
     ) -> Box<dyn IterationPass + 'a> {
-        let light_path_count = self.settings.light_paths.unwrap_or(camera.pixel_count()).max(1);
+        let light_path_count =
+            crate::settings::light_path_count(self.settings.light_paths, camera.pixel_count());
         let k = self.constants(iteration, light_path_count);
         let mut buffers =
             self.spare.lock().map(|mut b| std::mem::take(&mut *b)).unwrap_or_default();
