@@ -145,6 +145,11 @@ impl BandedReuse {
         }
     }
 
+    /// Whether δ > 0: some vertices fall in a saturated band.
+    pub fn is_banded(&self) -> bool {
+        self.banded
+    }
+
     /// The band of a merge between a view footprint `view_area` and a light footprint
     /// `light_area`.
     #[inline]

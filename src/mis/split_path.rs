@@ -66,6 +66,9 @@ pub struct SideRule {
     /// VCM*: π r², with which a vertex's photon density gives its d = 1 / max(1, π r² ρ);
     /// its merges' prefix sums are then weighted by d.
     pub density_area: Option<f32>,
+    /// Whether completed vertices keep their prefix sums ([`Self::close`]): only VCM*'s walks
+    /// and the bands of δ > 0 read them, so OVCM at δ = 0 does not pay for them.
+    pub keeps_tails: bool,
 }
 
 /// VCM*'s d_i = 1 / max(1, E_i), E_i = π r² ρ(x_i) the expected photons in the merge disc
@@ -124,6 +127,9 @@ impl SideRule {
         epsilon: f32,
     ) {
         y.rev_u = Footprint::solid_angle_step(y.rev_w, epsilon);
+        if !self.keeps_tails {
+            return;
+        }
         let before = previous.map_or((0.0, 0.0), Tails::of);
         let tails = self.tails(m, y, y.rev_a, previous, before);
         (y.tail_merges, y.tail_connections) = (tails.0 as f32, tails.1 as f32);
@@ -436,7 +442,12 @@ where
     // 1 / √p0 of the light side: √A_Y = √A / √p0 (Eq. 7), once per walk.
     let light_scale =
         if FOOTPRINTS { 1.0 / if VIEW { side.other_p0 } else { side.own_p0 }.sqrt() } else { 1.0 };
-    for m in (0..n).rev() {
+    // The view side's y_0, the pinhole, adds nothing: it cannot merge, the light never reaches
+    // it (its reverse density is 0, or light tracing's own), and the connection that would keep
+    // none of the view side is no technique (a light sub-path cannot hit the pinhole). Light
+    // tracing's view side is the pinhole alone: no walk at all.
+    let first = usize::from(VIEW);
+    for m in (first..n).rev() {
         let y = v.densities(m);
         // The last two vertices' reverse densities are the technique's.
         let rev_a = if m + 1 == n {
@@ -509,12 +520,21 @@ mod tests {
         set: TechniqueSet,
         light_paths: f64,
         density_area: Option<f32>,
+        keeps_tails: bool,
     ) -> (Vec<SubPathDensities>, Vec<SubPathDensities>, SideRule, SideRule) {
         let v = &path.vertices;
         let k = path.segments();
         let source_hittable = false;
-        let view_rule = SideRule { is_view: true, set, light_paths, source_hittable, density_area };
+        let view_rule = SideRule {
+            is_view: true,
+            set,
+            light_paths,
+            source_hittable,
+            density_area,
+            keeps_tails,
+        };
         let light_rule = SideRule {
+            keeps_tails,
             is_view: false,
             set,
             light_paths,
@@ -581,7 +601,15 @@ mod tests {
             MergeCount::VcmStar { merge_area, .. } => Some(merge_area),
             _ => None,
         };
-        let (view, light, view_rule, light_rule) = sides(path, s, set, setup.light_paths, density);
+        // The records keep their prefix sums only where the walks read them (VCM*, the bands):
+        // a walk that read them elsewhere would see zeros and these tests would fail.
+        let tails = match count {
+            MergeCount::VcmStar { .. } => true,
+            MergeCount::Ovcm { reuse, .. } => reuse.is_banded(),
+            MergeCount::Uniform(_) => false,
+        };
+        let (view, light, view_rule, light_rule) =
+            sides(path, s, set, setup.light_paths, density, tails);
         let (y, z) = (view[s - 1], light[light.len() - 1]);
         let d = path.vertices[s].distance_prev;
         let mut view_side = Side::stored(&view[..], view_rule, 1.0);
@@ -593,7 +621,7 @@ mod tests {
         if own == Own::ViewMerge {
             // The photon is x_i itself: its light footprint is the light side's grown into it,
             // and the light side ends before it.
-            let (_, light_merge, ..) = sides(path, s - 1, set, setup.light_paths, density);
+            let (_, light_merge, ..) = sides(path, s - 1, set, setup.light_paths, density, tails);
             view_side.other_footprint = light_merge[light_merge.len() - 1].footprint;
         }
         balance_weight(&view_side, &light_side, own, setup, count)

@@ -27,6 +27,8 @@ pub(super) struct SplitWeights {
     pub(super) setup: MergeSetup,
     /// The view side's rule; the light side's differs only in whether its source is hittable.
     pub(super) view_rule: SideRule,
+    /// The light side's rules, of sources that view sub-paths cannot ([0]) and can ([1]) hit.
+    light_rules: [SideRule; 2],
 }
 
 impl SplitWeights {
@@ -42,8 +44,17 @@ impl SplitWeights {
 
     /// The rule of a light side whose source view sub-paths can (`hittable`) or cannot hit.
     pub(super) fn light_rule(&self, hittable: bool) -> SideRule {
-        let rule = light_side_rule(self.view_rule.set, self.view_rule.light_paths, hittable);
-        SideRule { density_area: self.view_rule.density_area, ..rule }
+        self.light_rules[usize::from(hittable)]
+    }
+
+    /// [`Self::light_rule`] from the view side's rule.
+    fn light_rule_of(view_rule: &SideRule, hittable: bool) -> SideRule {
+        let rule = light_side_rule(view_rule.set, view_rule.light_paths, hittable);
+        SideRule {
+            density_area: view_rule.density_area,
+            keeps_tails: view_rule.keeps_tails,
+            ..rule
+        }
     }
 
     /// The footprint `from` grown across a segment of length `distance` whose direction was
@@ -104,13 +115,27 @@ impl SplitWeights {
 
 /// The techniques a view vertex takes part in, seen from the view side.
 pub(super) fn view_side_rule(set: TechniqueSet, light_paths: f64) -> SideRule {
-    SideRule { is_view: true, set, light_paths, source_hittable: false, density_area: None }
+    SideRule {
+        is_view: true,
+        set,
+        light_paths,
+        source_hittable: false,
+        density_area: None,
+        keeps_tails: true,
+    }
 }
 
 /// The same for a light vertex whose source view sub-paths can (`hittable`) or cannot hit.
 pub(super) fn light_side_rule(set: TechniqueSet, light_paths: f64, hittable: bool) -> SideRule {
     let source_hittable = set.emitter_hits && hittable;
-    SideRule { is_view: false, set, light_paths, source_hittable, density_area: None }
+    SideRule {
+        is_view: false,
+        set,
+        light_paths,
+        source_hittable,
+        density_area: None,
+        keeps_tails: true,
+    }
 }
 
 impl SplitWeights {
@@ -125,11 +150,20 @@ impl SplitWeights {
         // VCM* weights its prefix sums by the photon density; the others do not.
         view_rule.density_area =
             matches!(count, MergeCount::VcmStar { .. }).then_some(reuse.merge_area);
+        // Only VCM*'s walks and OVCM's bands read the vertices' prefix sums.
+        view_rule.keeps_tails = match count {
+            MergeCount::VcmStar { .. } => true,
+            MergeCount::Ovcm { reuse, .. } => reuse.is_banded(),
+            MergeCount::Uniform(_) => false,
+        };
+        let light_rules =
+            [false, true].map(|hittable| SplitWeights::light_rule_of(&view_rule, hittable));
         SplitWeights {
             count,
             epsilon: reuse.rule.footprint_epsilon(),
             setup: reuse.setup(),
             view_rule,
+            light_rules,
         }
     }
 }
