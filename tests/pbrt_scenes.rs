@@ -173,6 +173,89 @@ fn images_are_not_mirrored() {
     assert!(left.max(right) < 1e-6, "left {left}, right {right}");
 }
 
+/// A floor under a small vertical emitter that the camera, straight above, sees edge-on
+/// (never hit): the floor's far half (+z) is lit by the emitter's front (its winding normal
+/// faces +z), the near half by its back, if it has one. `twosided` is its pbrt value.
+fn emitter_over_a_floor(twosided: bool) -> SceneData {
+    let text = format!(
+        "LookAt 0 5 0  0 0 0  0 0 1\nCamera \"perspective\" \"float fov\" 40\n\
+         Film \"rgb\" \"integer xresolution\" {SIZE} \"integer yresolution\" {SIZE}\n\
+         WorldBegin\n\
+         Shape \"trianglemesh\" \"point3 P\" [-2 0 -2  2 0 -2  2 0 2  -2 0 2]\n\
+           \"integer indices\" [0 2 1 0 3 2]\n\
+         AttributeBegin\n  AreaLightSource \"diffuse\" \"rgb L\" [4 4 4] \"bool twosided\" {twosided}\n\
+           Shape \"trianglemesh\" \"point3 P\" [-0.5 1 0  0.5 1 0  0.5 1.5 0  -0.5 1.5 0]\n\
+           \"integer indices\" [0 1 2 0 2 3]\nAttributeEnd\n"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("two-sided.pbrt");
+    std::fs::write(&path, text).unwrap();
+    let loaded = load_scene_with_warnings(&path).unwrap();
+    assert!(loaded.warnings.is_empty(), "{:?}", loaded.warnings);
+    loaded.data
+}
+
+/// The image's halves (the floor on either side of the emitter) and its quadrants.
+const HALVES_AND_QUADRANTS: [(u32, u32, u32, u32); 6] = [
+    (0, 0, SIZE, SIZE / 2),
+    (0, SIZE / 2, SIZE, SIZE),
+    (0, 0, SIZE / 2, SIZE / 2),
+    (SIZE / 2, 0, SIZE, SIZE / 2),
+    (0, SIZE / 2, SIZE / 2, SIZE),
+    (SIZE / 2, SIZE / 2, SIZE, SIZE),
+];
+
+fn floor_regions(data: SceneData, algorithm: Algorithm, spp: u32, seed: u64) -> Vec<(f64, f64)> {
+    let film = render(data, algorithm, spp, 4, seed, 2).film;
+    rectangle_means(&film, SIZE, &HALVES_AND_QUADRANTS)
+}
+
+fn z_score((m, se): (f64, f64), (m_ref, se_ref): (f64, f64)) -> f64 {
+    (m - m_ref) / (se * se + se_ref * se_ref).sqrt()
+}
+
+/// pbrt's `"twosided"` area light emits from both faces, cosine-distributed from each, and
+/// every algorithm agrees on it: path tracing (next-event estimation and emitter hits,
+/// under MIS), light tracing (emission choosing a side), BPT and VCM, region by region
+/// within 3 standard errors measured from the films; and the front half is what the
+/// one-sided emitter gives it (the back adds its own power, it does not split the front's).
+#[test]
+fn two_sided_area_lights_agree_across_algorithms() {
+    let pt = floor_regions(emitter_over_a_floor(true), Algorithm::Pt, 2048, 1);
+    for (k, &(m, se)) in pt.iter().enumerate() {
+        assert!(m > 0.0 && se / m < 0.01, "PT region {k}: {m} ± {se}");
+    }
+    // Both halves are lit alike (the scene is symmetric through the emitter's plane).
+    let z = z_score(pt[0], pt[1]);
+    eprintln!("PT halves: {:.5} and {:.5} (z = {z:+.2})", pt[0].0, pt[1].0);
+    assert!(z.abs() < 3.0, "the back half differs from the front half: z = {z:.2}");
+    let one_sided = floor_regions(emitter_over_a_floor(false), Algorithm::Pt, 2048, 2);
+    assert!(
+        one_sided[1].0 < 0.01 * one_sided[0].0,
+        "the one-sided emitter lights its back: {one_sided:?}"
+    );
+    let z = z_score(pt[0], one_sided[0]);
+    eprintln!(
+        "front half, two-sided vs one-sided: {:.5} vs {:.5} (z = {z:+.2})",
+        pt[0].0, one_sided[0].0
+    );
+    assert!(z.abs() < 3.0, "the front half changed with the back's emission: z = {z:.2}");
+    for (algorithm, spp, seed) in
+        [(Algorithm::Lt, 2048, 3), (Algorithm::Bpt, 512, 4), (Algorithm::Vcm, 512, 5)]
+    {
+        let got = floor_regions(emitter_over_a_floor(true), algorithm, spp, seed);
+        for (k, (g, r)) in got.iter().zip(&pt).enumerate() {
+            let z = z_score(*g, *r);
+            eprintln!(
+                "{algorithm:?} region {k}: {:+.3} % (z = {z:+.2})",
+                100.0 * (g.0 / r.0 - 1.0)
+            );
+            assert!(g.1 / g.0 < 0.01, "{algorithm:?} region {k}: too coarse ({} ± {})", g.0, g.1);
+            assert!(z.abs() < 3.0, "{algorithm:?} region {k}: {} vs PT {} (z = {z:.2})", g.0, r.0);
+        }
+    }
+}
+
 // ---- Bad input: each an error at file:line:column (or naming the file), none a panic. ----
 
 fn load_error(files: &[(&str, &[u8])]) -> String {

@@ -1,6 +1,9 @@
 //! Emissive surfaces: one light per emissive triangle, one per emissive sphere. Both emit
 //! from their front (outer) side only, with constant radiance; positions are sampled
-//! uniformly by area and directions cosine-weighted.
+//! uniformly by area and directions cosine-weighted. A two-sided emitter (pbrt's
+//! `"twosided"`) is two triangle lights back to back, the second with the reversed winding:
+//! light selection by power picks each side with half the pair's probability, which is
+//! emission choosing a side, each side's density halved, and twice one side's power.
 
 use super::{EmissionSample, LightSample};
 use crate::frame::Frame;

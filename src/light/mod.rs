@@ -116,7 +116,15 @@ impl Light {
     /// Densities of emitting in `direction` (leaving the light) from a point whose normal is
     /// `normal`: (position per area, direction per solid angle), as `sample_emission` would
     /// have produced them. Only meaningful for lights a ray can hit (surfaces, environment).
+    ///
+    /// A triangle light turns `normal` to its own emitting side first: the back light of a
+    /// two-sided emitter is hit on a surface whose geometric normal is the front's. (For a
+    /// front light the two agree and `normal` is used unchanged, bit for bit.)
     pub fn pdf_emission(&self, direction: Vec3, normal: Vec3) -> (f32, f32) {
+        let normal = match self {
+            Light::Triangle(l) if l.normal.dot(normal) < 0.0 => -normal,
+            _ => normal,
+        };
         let cosine = normal.dot(direction).max(0.0) * std::f32::consts::FRAC_1_PI;
         match self {
             Light::Triangle(l) => (1.0 / l.area, cosine),

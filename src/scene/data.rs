@@ -45,6 +45,11 @@ pub enum LightData {
     Directional { direction: Vec3, irradiance: Rgb },
     /// Constant radiance from every direction at infinity.
     Environment { radiance: Rgb },
+    /// The back of every face of `meshes[mesh]` emits that mesh's `emission` too (pbrt's
+    /// two-sided area lights): the render-ready scene adds one back-facing triangle light
+    /// per face, so each side is a one-sided light of its own, sampled cosine-weighted from
+    /// its side, and the pair emits twice one side's power.
+    MeshBack { mesh: usize },
 }
 
 /// Geometry stored once and placed many times (pbrt's `ObjectBegin` … `ObjectInstance`), in

@@ -486,6 +486,7 @@ impl Builder<'_> {
             LightData::Point { intensity, .. } => emits(*intensity),
             LightData::Directional { irradiance, .. } => emits(*irradiance),
             LightData::Environment { radiance } => emits(*radiance),
+            LightData::MeshBack { .. } => false, // its mesh's emission counts below
         }) || self.meshes.iter().any(|m| emits(m.emission))
             || self.spheres.iter().any(|s| emits(s.emission));
         if self.meshes.is_empty() && self.spheres.is_empty() {

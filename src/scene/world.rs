@@ -47,7 +47,8 @@ pub struct SurfaceHit {
     /// Unit interpolated normal, on the geometric normal's side.
     pub shading_normal: Vec3,
     pub material: MaterialId,
-    /// The light this surface is, if it emits.
+    /// The light this surface is, if it emits (for a two-sided emitter, the light of the
+    /// side the ray arrived on).
     pub light: Option<u32>,
     /// Distance along the (unit-direction) ray.
     pub distance: f32,
@@ -126,6 +127,8 @@ pub struct Scene {
     pub lights: LightSet,
     /// For each mesh, the index of its first triangle's light (triangle i is base + i).
     mesh_light_base: Vec<Option<u32>>,
+    /// The same for the back-facing lights of two-sided emitters ([`LightData::MeshBack`]).
+    mesh_back_light_base: Vec<Option<u32>>,
     sphere_light: Vec<Option<u32>>,
     pub camera_data: CameraData,
     pub bounds: SceneBounds,
@@ -227,7 +230,26 @@ impl Scene {
                 }));
             }
         }
+        let mut mesh_back_light_base = vec![None; data.meshes.len()];
         for light in &data.lights {
+            if let LightData::MeshBack { mesh } = *light {
+                let Some(m) = data.meshes.get(mesh) else {
+                    return Err(build_error(format!(
+                        "a two-sided light refers to mesh {mesh}, but the scene has {}",
+                        data.meshes.len()
+                    )));
+                };
+                if !is_emissive(m.emission) || mesh_back_light_base[mesh].is_some() {
+                    continue;
+                }
+                mesh_back_light_base[mesh] = Some(lights.len() as u32);
+                for t in &m.triangles {
+                    // The reversed winding: the same triangle, emitting from its back.
+                    let [a, b, c] = t.map(|i| m.positions[i as usize]);
+                    lights.push(Light::Triangle(TriangleLight::new(a, c, b, m.emission)));
+                }
+                continue;
+            }
             lights.push(match *light {
                 LightData::Point { position, intensity } => {
                     Light::Point(PointLight { position, intensity })
@@ -242,6 +264,7 @@ impl Scene {
                 LightData::Environment { radiance } => {
                     Light::Environment(EnvironmentLight { radiance, bounds })
                 }
+                LightData::MeshBack { .. } => continue, // added above
             });
         }
 
@@ -255,6 +278,7 @@ impl Scene {
             materials: data.materials,
             lights: LightSet::new(lights),
             mesh_light_base,
+            mesh_back_light_base,
             sphere_light,
             camera_data: data.camera,
             bounds,
@@ -279,17 +303,39 @@ impl Scene {
 
     /// A hit inside instance `instance` (an Embree geometry id of the top-level scene): the
     /// prototype's surface, with normals taken to world space.
+    ///
+    /// Why the lookups cannot miss: Embree numbers the geometries of a scene in the order
+    /// they are attached, and `Scene::new` and `build_instances` push one `Geometry` entry
+    /// per attachment in that same order (each checked by a `debug_assert_eq!` on the id
+    /// returned), so the top-level id Embree reports as `instance_id` indexes a
+    /// `Geometry::Instance`, and the prototype-level `geometry_id` and `primitive_id` index
+    /// that prototype's own tables. A hit outside them would be an Embree or wrapper bug, not
+    /// something any scene file can cause: debug builds stop there, release builds shade it
+    /// as the nearest plausible surface ([`Scene::unexpected_hit`]) rather than panic.
     #[cold]
     fn instance_hit(&self, point: Vec3, hit: &Hit, instance: u32) -> SurfaceHit {
         let placed = match self.geometry.get(instance as usize) {
-            Some(Geometry::Instance(k)) => &self.instances[*k],
-            _ => unreachable!("Embree reported an instance id that is not an instance"),
+            Some(Geometry::Instance(k)) => self.instances.get(*k),
+            _ => None,
         };
-        let prototype = &self.prototypes[placed.prototype];
+        let Some((placed, prototype)) =
+            placed.and_then(|p| Some((p, self.prototypes.get(p.prototype)?)))
+        else {
+            debug_assert!(false, "Embree reported instance {instance}, which is not an instance");
+            return self.unexpected_hit(point, hit);
+        };
         let nm = placed.normal_matrix;
-        match prototype.geometry[hit.geometry_id as usize] {
-            Geometry::Mesh(index) => {
-                let mesh = &prototype.meshes[index];
+        match prototype.geometry.get(hit.geometry_id as usize) {
+            Some(Geometry::Mesh(index)) if *index < prototype.meshes.len() => {
+                let mesh = &prototype.meshes[*index];
+                if hit.primitive_id as usize >= mesh.triangles.len() {
+                    debug_assert!(
+                        false,
+                        "primitive {} is not a triangle of its mesh",
+                        hit.primitive_id
+                    );
+                    return self.unexpected_hit(point, hit);
+                }
                 let (geometric_normal, shading_normal) = mesh_normals(mesh, hit, |n| nm * n);
                 SurfaceHit {
                     point,
@@ -300,7 +346,7 @@ impl Scene {
                     distance: hit.t,
                 }
             }
-            _ => {
+            Some(Geometry::Spheres) if (hit.primitive_id as usize) < prototype.spheres.len() => {
                 let sphere = &prototype.spheres[hit.primitive_id as usize];
                 let local = placed.object_from_world.transform_point3(point);
                 let n = (nm * (local - sphere.center)).normalize_or(Vec3::Z);
@@ -313,6 +359,31 @@ impl Scene {
                     distance: hit.t,
                 }
             }
+            _ => {
+                debug_assert!(
+                    false,
+                    "geometry {} is not a shape of its prototype",
+                    hit.geometry_id
+                );
+                self.unexpected_hit(point, hit)
+            }
+        }
+    }
+
+    /// The fallback for a hit the lookups cannot place (see [`Scene::instance_hit`]): the
+    /// surface Embree reports, with its geometric normal and the first material, emitting
+    /// nothing. Material 0 exists: a hit means there is geometry, and `Scene::new` refuses
+    /// geometry whose material is missing.
+    #[cold]
+    fn unexpected_hit(&self, point: Vec3, hit: &Hit) -> SurfaceHit {
+        let n = hit.normal.normalize_or(Vec3::Z);
+        SurfaceHit {
+            point,
+            geometric_normal: n,
+            shading_normal: n,
+            material: 0,
+            light: None,
+            distance: hit.t,
         }
     }
 
@@ -360,11 +431,19 @@ impl Scene {
                     geometric_normal,
                     shading_normal,
                     material: mesh.material,
-                    light: self.mesh_light_base[index].map(|base| base + hit.primitive_id),
+                    // A two-sided emitter is hit on the side the ray arrives from.
+                    light: match self.mesh_back_light_base[index] {
+                        Some(back) if ray.direction.dot(geometric_normal) > 0.0 => {
+                            Some(back + hit.primitive_id)
+                        }
+                        _ => self.mesh_light_base[index].map(|base| base + hit.primitive_id),
+                    },
                     distance: hit.t,
                 }
             }
-            Geometry::Spheres | Geometry::Instance(_) => {
+            // An instance's hits carry `instance_id` (above); one without it is Embree's bug.
+            Geometry::Instance(_) => self.unexpected_hit(point, hit),
+            Geometry::Spheres => {
                 let sphere = &self.spheres[hit.primitive_id as usize];
                 let n = ((point - sphere.center) / sphere.radius).normalize_or(Vec3::Z);
                 SurfaceHit {

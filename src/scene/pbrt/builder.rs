@@ -1125,21 +1125,23 @@ impl<'a> Builder<'a> {
         Ok(())
     }
 
-    /// The emission of a shape made now, and whether it may emit here.
-    fn shape_emission(&mut self, st: &Statement) -> Rgb {
-        let Some(area) = self.state.area else { return Rgb::ZERO };
+    /// The emission of a shape made now (zero where it may not emit), and whether its back
+    /// emits too: `"twosided"` area lights on triangle shapes (`mesh`); ovcm's sphere
+    /// lights emit from their outside only.
+    fn shape_emission(&mut self, st: &Statement, mesh: bool) -> (Rgb, bool) {
+        let Some(area) = self.state.area else { return (Rgb::ZERO, false) };
         if self.object.is_some() {
             self.note(st.pos, "instanced light", "an area light inside ObjectBegin: pbrt-v4 does not instance area lights; the shape does not emit");
-            return Rgb::ZERO;
+            return (Rgb::ZERO, false);
         }
-        if area.two_sided {
+        if area.two_sided && !mesh {
             self.note(
                 st.pos,
-                "twosided",
-                "AreaLightSource \"twosided\": ovcm's area lights emit from their front only",
+                "twosided sphere",
+                "AreaLightSource \"twosided\" on a sphere: ovcm's sphere lights emit from their outside only",
             );
         }
-        area.radiance
+        (area.radiance, area.two_sided && mesh && area.radiance.max_element() > 0.0)
     }
 
     fn add_mesh(
@@ -1152,7 +1154,7 @@ impl<'a> Builder<'a> {
             self.note(st.pos, "interface", "a shape with the \"interface\" material (or an index-matched dielectric) is left out: ovcm has no media to bound");
             return Ok(());
         };
-        let emission = self.shape_emission(st);
+        let (emission, two_sided) = self.shape_emission(st, true);
         let ctm = self.state.ctm;
         let mut positions = mesh.positions;
         for p in &mut positions {
@@ -1193,7 +1195,12 @@ impl<'a> Builder<'a> {
         let mesh = Mesh { name, positions, normals, triangles, material, emission };
         match &mut self.object {
             Some((_, shapes)) => shapes.meshes.push(mesh),
-            None => self.world.meshes.push(mesh),
+            None => {
+                self.world.meshes.push(mesh);
+                if two_sided {
+                    self.lights.push(LightData::MeshBack { mesh: self.world.meshes.len() - 1 });
+                }
+            }
         }
         Ok(())
     }
@@ -1203,7 +1210,7 @@ impl<'a> Builder<'a> {
             self.note(st.pos, "interface", "a shape with the \"interface\" material (or an index-matched dielectric) is left out: ovcm has no media to bound");
             return Ok(());
         };
-        let emission = self.shape_emission(st);
+        let (emission, _) = self.shape_emission(st, false);
         let ctm = self.state.ctm;
         let center = ctm.transform_point3(Vec3::ZERO);
         let l = Mat3::from_mat4(ctm);
@@ -1324,7 +1331,7 @@ pub fn mirror_rest(spheres: &mut [Sphere], lights: &mut [LightData], m: &Mat4) {
             LightData::Directional { direction, .. } => {
                 *direction = m.transform_vector3(*direction)
             }
-            LightData::Environment { .. } => {}
+            LightData::Environment { .. } | LightData::MeshBack { .. } => {}
         }
     }
 }

@@ -192,6 +192,10 @@ mod tests {
         };
         let m = subdivide(&square, 2).unwrap();
         assert_eq!(m.triangles.len(), 32);
+        // pbrt's counts: each level adds one vertex per edge (V' = V + E, E' = 2E + 3F):
+        // 4 + 5 = 9 vertices and 16 edges after one level, 9 + 16 = 25 after two.
+        assert_eq!(subdivide(&square, 1).unwrap().positions.len(), 9);
+        assert_eq!(m.positions.len(), 25);
         assert!(m.positions.iter().all(|p| p.z == 0.0));
         assert!(m.positions.iter().all(|p| p.x >= 0.0 && p.x <= 1.0 && p.y >= 0.0 && p.y <= 1.0));
     }

@@ -212,6 +212,25 @@ fn area_lights_and_spheres() {
 }
 
 #[test]
+fn two_sided_area_lights_emit_from_the_back_of_triangle_shapes() {
+    let (s, w) = world(&format!(
+        "AttributeBegin AreaLightSource \"diffuse\" \"rgb L\" [1 1 1] \"bool twosided\" true\n\
+         {TRI}\nAttributeEnd\n\
+         AttributeBegin AreaLightSource \"diffuse\" \"rgb L\" [1 1 1]\n{TRI}\nAttributeEnd\n\
+         AttributeBegin AreaLightSource \"diffuse\" \"rgb L\" [0 0 0] \"bool twosided\" true\n\
+         {TRI}\nAttributeEnd\n\
+         ObjectBegin \"o\" AreaLightSource \"diffuse\" \"bool twosided\" true {TRI} ObjectEnd"
+    ));
+    // The two-sided emitter (mesh 0) gets its back light; the one-sided one (mesh 1) and
+    // the black one (mesh 2) do not, nor the instanced one (which does not emit at all).
+    assert_eq!(s.data.meshes.len(), 3);
+    assert_eq!(s.data.meshes[0].emission, Rgb::ONE);
+    assert_eq!(s.data.lights, vec![LightData::MeshBack { mesh: 0 }]);
+    assert!(!w.iter().any(|m| m.contains("twosided")), "{w:?}");
+    assert!(w.iter().any(|m| m.contains("inside ObjectBegin")), "{w:?}");
+}
+
+#[test]
 fn shapes_bilinear_disk_and_loop_subdivision() {
     let (s, w) = world(
         "Shape \"bilinearmesh\" \"point3 P\" [0 0 0 1 0 0 0 1 0 1 1 0]\n\
