@@ -21,6 +21,7 @@ use crate::scene::{bundled, loader, Scene, SceneData, SceneError};
 use crate::settings::{Algorithm, Budget, PacketWidthError, RenderSettings};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use thiserror::Error;
 
@@ -48,13 +49,32 @@ impl LoadedScene {
     }
 }
 
+/// `--strict` for this process: [`load_scene`] refuses a scene the loader could only
+/// approximate. `main` sets it once, from the command's flag, before any scene is loaded.
+static STRICT: AtomicBool = AtomicBool::new(false);
+
+/// Turns `--strict` (`render`, `experiment`, `profile`) on or off for the scenes this process
+/// loads from now on.
+pub fn set_strict(strict: bool) {
+    STRICT.store(strict, Ordering::Relaxed);
+}
+
 /// Loads the scene a command names (a folder, a `.toml` file or a bundled name; `None`: the
-/// bundled default), printing the loader's warnings.
+/// bundled default), printing the loader's warnings; under `--strict` ([`set_strict`]) a
+/// warning is an error instead ([`SceneError::Strict`], every warning at its file:line).
 pub fn load_scene(scene: Option<&str>) -> Result<LoadedScene, SceneError> {
     let path = bundled::resolve_scene(scene)?;
     let file = loader::scene_file_path(&path)?;
     let started = Instant::now();
-    let loaded = loader::load_scene_reporting(&path)?;
+    let loaded = if STRICT.load(Ordering::Relaxed) {
+        let loaded = loader::load_scene_with_warnings(&path)?;
+        if !loaded.warnings.is_empty() {
+            return Err(SceneError::Strict { warnings: loaded.warnings });
+        }
+        loaded
+    } else {
+        loader::load_scene_reporting(&path)?
+    };
     let load_seconds = started.elapsed().as_secs_f64();
     let (data, inputs, file_defaults) = (loaded.data, loaded.files, loaded.file_defaults);
     Ok(LoadedScene { path, file, data, inputs, load_seconds, file_defaults })

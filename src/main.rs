@@ -267,6 +267,11 @@ struct RunArgs {
     /// Worker threads (default: all cores; at most 4 × the cores).
     #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>)]
     threads: Option<usize>,
+    /// Refuse a scene the loader could only approximate: every warning (a pbrt-v4 stand-in
+    /// material, an ignored option or parameter, an unread texture, …) is an error, each at
+    /// its file:line, and nothing runs.
+    #[arg(long)]
+    strict: bool,
 }
 
 impl RunArgs {
@@ -374,6 +379,12 @@ static STOP: AtomicBool = AtomicBool::new(false);
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    driver::set_strict(match &cli.command {
+        Command::Render(args) => args.run.strict,
+        Command::Experiment(args) => args.run.strict,
+        Command::Profile(args) => args.run.strict,
+        _ => false,
+    });
     let result = match cli.command {
         Command::Render(args) => match run_render(*args) {
             Ok(Finished::Interrupted) => return ExitCode::from(EXIT_INTERRUPTED),

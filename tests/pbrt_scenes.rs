@@ -256,6 +256,65 @@ fn two_sided_area_lights_agree_across_algorithms() {
     }
 }
 
+/// `--strict`: an approximation is an error at its file:line, in `render`, `experiment` and
+/// `profile`, and nothing is written; without it the same scene renders with the warning, and
+/// a scene that needs no approximation renders under `--strict` as well.
+#[test]
+fn strict_turns_every_approximation_into_an_error_at_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let clean = "LookAt 0 0 -5  0 0 0  0 1 0\nCamera \"perspective\" \"float fov\" 40\n\
+                 Film \"rgb\" \"integer xresolution\" 8 \"integer yresolution\" 8\nWorldBegin\n\
+                 AttributeBegin\n  AreaLightSource \"diffuse\" \"rgb L\" [1 1 1]\n\
+                 Shape \"trianglemesh\" \"point3 P\" [-1 -1 1  1 -1 1  1 1 1  -1 1 1]\n\
+                 \"integer indices\" [0 2 1 0 3 2]\nAttributeEnd\n\
+                 Shape \"sphere\" \"float radius\" 0.5\n";
+    // Line 11: a stand-in material, and line 12: an ignored option.
+    let approximate = format!(
+        "{clean}Material \"coateddiffuse\" \"float roughness\" 0.1\nShape \"sphere\" \"float radius\" 0.2\n"
+    );
+    let approximate =
+        approximate.replace("WorldBegin\n", "Option \"bool wavefront\" true\nWorldBegin\n");
+    std::fs::write(dir.path().join("clean.pbrt"), clean).unwrap();
+    std::fs::write(dir.path().join("approximate.pbrt"), &approximate).unwrap();
+    let line = |needle: &str| approximate.lines().position(|l| l.contains(needle)).unwrap() + 1;
+    let (material, option) = (line("coateddiffuse"), line("Option"));
+    let at = |l: usize| format!("approximate.pbrt:{l}:");
+    let (material_at, option_at) = (at(material), at(option));
+    let render = ["render", "approximate.pbrt", "--iterations", "1", "-o", "out.exr"];
+    let o = ovcm(&[&render[..], &["--strict"]].concat(), dir.path());
+    refused_with(&o, &[&material_at, "coateddiffuse", &option_at, "Option", "--strict"]);
+    assert!(!stderr(&o).contains("warning:"), "{}", stderr(&o));
+    assert!(!dir.path().join("out.exr").exists(), "a refused render wrote its image");
+    for command in [
+        &["profile", "approximate.pbrt", "--iterations", "1", "--strict"][..],
+        &[
+            "experiment",
+            "approximate.pbrt",
+            "--algos",
+            "pt",
+            "--iterations",
+            "1",
+            "-o",
+            "exp",
+            "--strict",
+        ],
+    ] {
+        refused_with(&ovcm(command, dir.path()), &[&material_at, "--strict"]);
+    }
+    // Without --strict: warnings, and an image.
+    let o = ovcm(&render, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("warning:") && stderr(&o).contains(&material_at), "{}", stderr(&o));
+    assert!(dir.path().join("out.exr").exists());
+    // A scene without approximations renders under --strict.
+    let o = ovcm(
+        &["render", "clean.pbrt", "--iterations", "1", "-o", "clean.exr", "--strict"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dir.path().join("clean.exr").exists());
+}
+
 // ---- Bad input: each an error at file:line:column (or naming the file), none a panic. ----
 
 fn load_error(files: &[(&str, &[u8])]) -> String {

@@ -15,6 +15,20 @@ pub enum SceneError {
     Invalid { path: PathBuf, message: String },
     #[error("scene {scene}: {message}")]
     Build { scene: String, message: String },
+    /// `--strict`: the scene loaded only with approximations, the loader's warnings (each
+    /// "file:line: …" for pbrt-v4 files).
+    #[error("{}", strict_message(warnings))]
+    Strict { warnings: Vec<String> },
+}
+
+fn strict_message(warnings: &[String]) -> String {
+    let n = warnings.len();
+    let (noun, verb) =
+        if n == 1 { ("approximation", "it is") } else { ("approximations", "each is") };
+    format!(
+        "{}\n(--strict: the scene loads only with {n} {noun}; without --strict {verb} a warning)",
+        warnings.join("\n")
+    )
 }
 
 impl SceneError {
