@@ -94,14 +94,19 @@ impl Ctx<'_> {
         }
     }
 
-    /// pbrt's roughness (`roughness`, or the mean of `uroughness`/`vroughness`) as GGX α.
-    fn alpha(&mut self, default: f32) -> Result<f32, super::params::ParamError> {
-        let r = self.float("roughness", default)?;
-        let has_uv =
-            self.params.params.iter().any(|p| p.name == "uroughness" || p.name == "vroughness");
+    /// pbrt's roughness (`roughness`, or the mean of `uroughness`/`vroughness`) as GGX α;
+    /// `prefix` names a layer's parameters (`coatedconductor`'s `"interface."`, `"conductor."`).
+    fn alpha(&mut self, prefix: &str, default: f32) -> Result<f32, super::params::ParamError> {
+        let (name, u_name, v_name) = (
+            format!("{prefix}roughness"),
+            format!("{prefix}uroughness"),
+            format!("{prefix}vroughness"),
+        );
+        let r = self.float(&name, default)?;
+        let has_uv = self.params.params.iter().any(|p| p.name == u_name || p.name == v_name);
         let r = if has_uv {
-            let u = self.float("uroughness", r)?;
-            let v = self.float("vroughness", r)?;
+            let u = self.float(&u_name, r)?;
+            let v = self.float(&v_name, r)?;
             if (u - v).abs() > 1e-6 {
                 self.notes.push(format!(
                     "anisotropic roughness ({u}, {v}) as the isotropic mean {}",
@@ -117,9 +122,9 @@ impl Ctx<'_> {
         Ok(if remap { r.max(0.0).sqrt() } else { r.max(0.0) })
     }
 
-    /// The index of refraction: `eta` as a float or a named glass.
-    fn eta(&mut self, default: f32) -> Result<f32, super::params::ParamError> {
-        Ok(match self.params.spectrum("eta")? {
+    /// The index of refraction: `eta` (after `prefix`) as a float or a named glass.
+    fn eta(&mut self, prefix: &str, default: f32) -> Result<f32, super::params::ParamError> {
+        Ok(match self.params.spectrum(&format!("{prefix}eta"))? {
             None => default,
             Some(SpectrumValue::Constant(x)) => x,
             Some(SpectrumValue::Named(n)) => match spectrum::named_glass_ior(&n) {
@@ -143,13 +148,14 @@ impl Ctx<'_> {
         })
     }
 
-    /// A conductor's normal-incidence reflectance: `reflectance`, else η and k.
-    fn conductor_f0(&mut self) -> Result<Rgb, super::params::ParamError> {
+    /// A conductor's normal-incidence reflectance: `reflectance`, else η and k (named after
+    /// `prefix`: `coatedconductor`'s are `conductor.eta` and `conductor.k`).
+    fn conductor_f0(&mut self, prefix: &str) -> Result<Rgb, super::params::ParamError> {
         if self.params.params.iter().any(|p| p.name == "reflectance") {
             return Ok(self.colour("reflectance", Rgb::ONE)?.min(Rgb::ONE));
         }
-        let eta = self.params.spectrum("eta")?;
-        let k = self.params.spectrum("k")?;
+        let eta = self.params.spectrum(&format!("{prefix}eta"))?;
+        let k = self.params.spectrum(&format!("{prefix}k"))?;
         let as_rgb = |v: &Option<SpectrumValue>, default: f32| match v {
             None => Some(Rgb::splat(default)),
             Some(SpectrumValue::Rgb(c)) => Some(*c),
@@ -198,8 +204,8 @@ pub fn map(
             Resolved::Material(Material::Diffuse { albedo: clamp01(albedo, &mut c.notes) })
         }
         "conductor" => {
-            let f0 = c.conductor_f0()?;
-            let alpha = c.alpha(0.0)?;
+            let f0 = c.conductor_f0("")?;
+            let alpha = c.alpha("", 0.0)?;
             if alpha <= 1e-3 {
                 Resolved::Material(Material::Mirror { reflectance: f0 })
             } else {
@@ -215,8 +221,8 @@ pub fn map(
             }
         }
         "dielectric" | "thindielectric" => {
-            let ior = c.eta(1.5)?;
-            let alpha = if ty == "dielectric" { c.alpha(0.0)? } else { 0.0 };
+            let ior = c.eta("", 1.5)?;
+            let alpha = if ty == "dielectric" { c.alpha("", 0.0)? } else { 0.0 };
             if ty == "thindielectric" {
                 c.notes.push("thindielectric as a smooth (thick) dielectric".into());
             } else if alpha > 1e-3 {
@@ -235,13 +241,19 @@ pub fn map(
             }
         }
         "coateddiffuse" | "coatedconductor" => {
+            // pbrt-v4 names coatedconductor's layers: the coat's `interface.roughness` and
+            // `interface.eta`, the base's `conductor.eta`, `conductor.k` (or `reflectance`)
+            // and `conductor.roughness` (which the glossy model has no lobe for).
+            let coat = if ty == "coateddiffuse" { "" } else { "interface." };
             let base = if ty == "coateddiffuse" {
                 c.colour("reflectance", Rgb::splat(0.5))?
             } else {
-                c.conductor_f0()?
+                let base = c.conductor_f0("conductor.")?;
+                let _ = c.alpha("conductor.", 0.0)?;
+                base
             };
-            let alpha = c.alpha(0.0)?.max(1e-2);
-            let eta = if ty == "coateddiffuse" { c.eta(1.5)? } else { 1.5 };
+            let alpha = c.alpha(coat, 0.0)?.max(1e-2);
+            let eta = c.eta(coat, 1.5)?;
             let f = ((eta - 1.0) / (eta + 1.0)).powi(2);
             let exponent = (2.0 / (alpha * alpha) - 2.0).clamp(1.0, MAX_PHONG_EXPONENT);
             c.notes.push(format!(
@@ -370,6 +382,22 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert!(m.notes[0].contains("glossy"));
+        // coatedconductor reads its layers' names: the coat's roughness 0.04 (α = 0.2,
+        // exponent 48) and η 2 (F0 = 1/9), the base's named gold.
+        let params = set(&[
+            ("float", "interface.roughness", nums(&[0.04])),
+            ("float", "interface.eta", nums(&[2.0])),
+            ("float", "conductor.roughness", nums(&[0.1])),
+        ]);
+        let m = map("coatedconductor", &params, &t).unwrap();
+        match material(&m) {
+            Material::Glossy { specular, exponent, .. } => {
+                assert!((specular.x - 1.0 / 9.0).abs() < 1e-6, "{specular}");
+                assert!((exponent - 48.0).abs() < 1e-2, "{exponent}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(params.unused().is_empty(), "{:?}", params.unused());
         let m = map("dielectric", &set(&[("float", "roughness", nums(&[0.3]))]), &t).unwrap();
         assert!(m.notes[0].contains("smooth"));
         let m = map("hair", &set(&[]), &t).unwrap();
