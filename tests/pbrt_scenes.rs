@@ -634,3 +634,25 @@ fn the_film_filename_and_pixel_samples_are_render_defaults() {
     assert!(given.is_file());
     assert_eq!(json(&stats)["spp"], 2);
 }
+
+/// The real killeroo (pbrt-v4-scenes `killeroos/`, not in this repository: its licence)
+/// subdivides to pbrt's counts, V + E vertices and 4F triangles a level: 16,899 and 33,264
+/// after `killeroo.pbrt`'s 1 level, 267,189 and 532,224 after `killeroo3.pbrt`'s 3 (counted
+/// from the control mesh's 4,290 vertices, 8,316 triangles and 12,609 edges). Run with
+/// `OVCM_PBRT_SCENES=DIR cargo test --release --test pbrt_scenes -- --ignored` on a copy.
+#[test]
+#[ignore = "needs a copy of pbrt-v4-scenes: OVCM_PBRT_SCENES=DIR"]
+fn the_killeroo_subdivides_to_pbrts_counts() {
+    let dir = PathBuf::from(std::env::var("OVCM_PBRT_SCENES").expect("OVCM_PBRT_SCENES=DIR"));
+    for (file, vertices, triangles) in
+        [("killeroo-simple.pbrt", 16_899, 33_264), ("killeroo-gold.pbrt", 267_189, 532_224)]
+    {
+        let data = load_scene_with_warnings(&dir.join("killeroos").join(file)).unwrap().data;
+        let subdivided: Vec<_> =
+            data.meshes.iter().filter(|m| m.triangles.len() == triangles).collect();
+        assert!(!subdivided.is_empty(), "{file}: no mesh of {triangles} triangles");
+        for m in subdivided {
+            assert_eq!(m.positions.len(), vertices, "{file}: {}", m.name);
+        }
+    }
+}
