@@ -216,9 +216,11 @@ fn z_score((m, se): (f64, f64), (m_ref, se_ref): (f64, f64)) -> f64 {
 
 /// pbrt's `"twosided"` area light emits from both faces, cosine-distributed from each, and
 /// every algorithm agrees on it: path tracing (next-event estimation and emitter hits,
-/// under MIS), light tracing (emission choosing a side), BPT and VCM, region by region
+/// under MIS), light tracing (emission choosing a side), BPT, VCM and OVCM, region by region
 /// within 3 standard errors measured from the films; and the front half is what the
 /// one-sided emitter gives it (the back adds its own power, it does not split the front's).
+/// It has the power to see the MIS densities wrong: with `Light::pdf_emission` reading the
+/// back light's cosine off the front's normal, BPT's back half came out 1.8 % high (z = 3.6).
 #[test]
 fn two_sided_area_lights_agree_across_algorithms() {
     let pt = floor_regions(emitter_over_a_floor(true), Algorithm::Pt, 2048, 1);
@@ -240,9 +242,12 @@ fn two_sided_area_lights_agree_across_algorithms() {
         pt[0].0, one_sided[0].0
     );
     assert!(z.abs() < 3.0, "the front half changed with the back's emission: z = {z:.2}");
-    for (algorithm, spp, seed) in
-        [(Algorithm::Lt, 2048, 3), (Algorithm::Bpt, 512, 4), (Algorithm::Vcm, 512, 5)]
-    {
+    for (algorithm, spp, seed) in [
+        (Algorithm::Lt, 2048, 3),
+        (Algorithm::Bpt, 512, 4),
+        (Algorithm::Vcm, 512, 5),
+        (Algorithm::Ovcm, 512, 6),
+    ] {
         let got = floor_regions(emitter_over_a_floor(true), algorithm, spp, seed);
         for (k, (g, r)) in got.iter().zip(&pt).enumerate() {
             let z = z_score(*g, *r);
