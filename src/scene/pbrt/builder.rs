@@ -59,8 +59,10 @@ struct AreaLight {
 #[derive(Debug, Clone)]
 struct State {
     ctm: Mat4,
-    /// `ActiveTransform`: whether transforms apply to the start time (the only one used).
+    /// `ActiveTransform`: whether transforms apply to the start time (the only one used)
+    /// and to the end time (where they differ, pbrt blurs the motion between the two).
     start_active: bool,
+    end_active: bool,
     reverse: bool,
     material: MatRef,
     area: Option<AreaLight>,
@@ -179,6 +181,7 @@ impl<'a> Builder<'a> {
             state: State {
                 ctm: Mat4::IDENTITY,
                 start_active: true,
+                end_active: true,
                 reverse: false,
                 material: MatRef::Default,
                 area: None,
@@ -222,10 +225,25 @@ impl<'a> Builder<'a> {
     }
 
     fn transform(&mut self, st: &Statement, m: Mat4) {
+        self.motion_note(st);
         if self.state.start_active {
             self.state.ctm *= m;
-        } else {
-            self.note(st.pos, "motion", "transforms for the end time (motion blur) are ignored");
+        }
+    }
+
+    /// A transform for one of the two times only: pbrt would blur the motion between them;
+    /// ovcm renders the start time's transform.
+    fn motion_note(&mut self, st: &Statement) {
+        if self.state.start_active != self.state.end_active {
+            let which = if self.state.start_active { "start" } else { "end" };
+            self.note(
+                st.pos,
+                "motion",
+                format!(
+                    "a transform for the {which} time only (ActiveTransform): no motion blur, \
+                     the start time's transform is rendered"
+                ),
+            );
         }
     }
 
@@ -292,12 +310,14 @@ impl<'a> Builder<'a> {
                 self.transform(&st, m);
             }
             "Transform" => {
+                self.motion_note(&st);
                 if self.state.start_active {
                     self.state.ctm = Self::matrix(&st);
                 }
             }
             "ConcatTransform" => self.transform(&st, Self::matrix(&st)),
             "Identity" => {
+                self.motion_note(&st);
                 if self.state.start_active {
                     self.state.ctm = Mat4::IDENTITY;
                 }
@@ -317,8 +337,9 @@ impl<'a> Builder<'a> {
                 }
             },
             "ActiveTransform" => match string(a, 0) {
-                "StartTime" | "All" => self.state.start_active = true,
-                "EndTime" => self.state.start_active = false,
+                "StartTime" => (self.state.start_active, self.state.end_active) = (true, false),
+                "EndTime" => (self.state.start_active, self.state.end_active) = (false, true),
+                "All" => (self.state.start_active, self.state.end_active) = (true, true),
                 other => {
                     return Err(err(
                         st.pos,
@@ -345,6 +366,7 @@ impl<'a> Builder<'a> {
                         if want == Scope::Transform {
                             self.state.ctm = saved.ctm;
                             self.state.start_active = saved.start_active;
+                            self.state.end_active = saved.end_active;
                         } else {
                             self.state = saved;
                         }

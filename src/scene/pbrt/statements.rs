@@ -99,6 +99,9 @@ enum Shape {
     Matrix,
     /// `Texture "name" "type" "class"`.
     Texture,
+    /// `ActiveTransform StartTime`: one unquoted keyword (pbrt-v4 writes it bare; a quoted
+    /// one is accepted too).
+    Keyword,
 }
 
 fn arguments(directive: &str) -> Shape {
@@ -113,7 +116,8 @@ fn arguments(directive: &str) -> Shape {
         | "ColorSpace" | "Shape" | "Material" | "NamedMaterial" | "MakeNamedMaterial"
         | "LightSource" | "AreaLightSource" | "CoordinateSystem" | "CoordSysTransform"
         | "ObjectBegin" | "ObjectInstance" | "Include" | "Import" | "MakeNamedMedium"
-        | "ActiveTransform" | "Attribute" => Shape::Strings(1),
+        | "Attribute" => Shape::Strings(1),
+        "ActiveTransform" => Shape::Keyword,
         "MediumInterface" => Shape::Strings(1),
         "Option" => Shape::None,
         _ => Shape::None,
@@ -297,6 +301,21 @@ impl<'a> Statements<'a> {
             }
             Shape::Texture => {
                 (0..3).map(|_| self.string(directive).map(Arg::Str)).collect::<Result<_, _>>()?
+            }
+            Shape::Keyword => {
+                let t = self.next()?.ok_or_else(|| self.eof(&format!("{directive}'s keyword")))?;
+                match t.kind {
+                    Kind::Word(w) | Kind::Str(w) => vec![Arg::Str(w)],
+                    other => {
+                        return Err(PbrtError {
+                            pos: t.pos,
+                            message: format!(
+                                "{directive}: expected StartTime, EndTime or All, got {}",
+                                describe(&other)
+                            ),
+                        })
+                    }
+                }
             }
             Shape::Matrix => {
                 let bracketed = matches!(self.peek()?, Some(Token { kind: Kind::Open, .. }));

@@ -71,6 +71,29 @@ fn transforms_compose_in_pbrts_order() {
 }
 
 #[test]
+fn active_transform_takes_pbrts_bare_keywords_and_renders_the_start_time() {
+    // As pbrt-v4-scenes' killeroo-moving.pbrt writes it: bare keywords. The start time's
+    // transform is rendered (1 0 2 here; the end time's 0 5 0 is not), with a note.
+    let (s, w) = world(&format!(
+        "AttributeBegin ActiveTransform StartTime Translate 1 0 0 ActiveTransform EndTime \
+         Translate 0 5 0 ActiveTransform All Translate 0 0 2 {TRI} AttributeEnd\n\
+         ActiveTransform \"All\" {TRI}"
+    ));
+    assert!(close(mesh_points(&s, 0)[0], Vec3::new(1.0, 0.0, 2.0)), "{:?}", mesh_points(&s, 0));
+    assert!(close(mesh_points(&s, 1)[0], Vec3::ZERO));
+    let motion: Vec<_> = w.iter().filter(|m| m.contains("no motion blur")).collect();
+    assert_eq!(motion.len(), 1, "{w:?}");
+    assert!(motion[0].contains("2 times") && motion[0].contains("scene.pbrt:4"), "{w:?}");
+    // Transforms for both times say nothing.
+    let (_, w) = world(&format!("ActiveTransform All Translate 1 0 0 {TRI}"));
+    assert!(!w.iter().any(|m| m.contains("motion")), "{w:?}");
+    for bad in ["ActiveTransform Sometimes", "ActiveTransform [ 1 ]", "ActiveTransform"] {
+        let e = load_text(&format!("{HEAD}WorldBegin\n{bad}")).unwrap_err();
+        assert!(e.contains("scene.pbrt:4") && e.contains("ActiveTransform"), "{bad}: {e}");
+    }
+}
+
+#[test]
 fn attributes_save_and_restore_the_graphics_state() {
     let (s, _) = world(&format!(
         "AttributeBegin Translate 1 0 0 Material \"diffuse\" \"rgb reflectance\" [0.1 0.2 0.3] {TRI} AttributeEnd {TRI}"
