@@ -173,6 +173,153 @@ fn images_are_not_mirrored() {
     assert!(left.max(right) < 1e-6, "left {left}, right {right}");
 }
 
+/// A floor under a small vertical emitter that the camera, straight above, sees edge-on
+/// (never hit): the floor's far half (+z) is lit by the emitter's front (its winding normal
+/// faces +z), the near half by its back, if it has one. `twosided` is its pbrt value.
+fn emitter_over_a_floor(twosided: bool) -> SceneData {
+    let text = format!(
+        "LookAt 0 5 0  0 0 0  0 0 1\nCamera \"perspective\" \"float fov\" 40\n\
+         Film \"rgb\" \"integer xresolution\" {SIZE} \"integer yresolution\" {SIZE}\n\
+         WorldBegin\n\
+         Shape \"trianglemesh\" \"point3 P\" [-2 0 -2  2 0 -2  2 0 2  -2 0 2]\n\
+           \"integer indices\" [0 2 1 0 3 2]\n\
+         AttributeBegin\n  AreaLightSource \"diffuse\" \"rgb L\" [4 4 4] \"bool twosided\" {twosided}\n\
+           Shape \"trianglemesh\" \"point3 P\" [-0.5 1 0  0.5 1 0  0.5 1.5 0  -0.5 1.5 0]\n\
+           \"integer indices\" [0 1 2 0 2 3]\nAttributeEnd\n"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("two-sided.pbrt");
+    std::fs::write(&path, text).unwrap();
+    let loaded = load_scene_with_warnings(&path).unwrap();
+    assert!(loaded.warnings.is_empty(), "{:?}", loaded.warnings);
+    loaded.data
+}
+
+/// The image's halves (the floor on either side of the emitter) and its quadrants.
+const HALVES_AND_QUADRANTS: [(u32, u32, u32, u32); 6] = [
+    (0, 0, SIZE, SIZE / 2),
+    (0, SIZE / 2, SIZE, SIZE),
+    (0, 0, SIZE / 2, SIZE / 2),
+    (SIZE / 2, 0, SIZE, SIZE / 2),
+    (0, SIZE / 2, SIZE / 2, SIZE),
+    (SIZE / 2, SIZE / 2, SIZE, SIZE),
+];
+
+fn floor_regions(data: SceneData, algorithm: Algorithm, spp: u32, seed: u64) -> Vec<(f64, f64)> {
+    let film = render(data, algorithm, spp, 4, seed, 2).film;
+    rectangle_means(&film, SIZE, &HALVES_AND_QUADRANTS)
+}
+
+fn z_score((m, se): (f64, f64), (m_ref, se_ref): (f64, f64)) -> f64 {
+    (m - m_ref) / (se * se + se_ref * se_ref).sqrt()
+}
+
+/// pbrt's `"twosided"` area light emits from both faces, cosine-distributed from each, and
+/// every algorithm agrees on it: path tracing (next-event estimation and emitter hits,
+/// under MIS), light tracing (emission choosing a side), BPT, VCM and OVCM, region by region
+/// within 3 standard errors measured from the films; and the front half is what the
+/// one-sided emitter gives it (the back adds its own power, it does not split the front's).
+/// It has the power to see the MIS densities wrong: with `Light::pdf_emission` reading the
+/// back light's cosine off the front's normal, BPT's back half came out 1.8 % high (z = 3.6).
+#[test]
+fn two_sided_area_lights_agree_across_algorithms() {
+    let pt = floor_regions(emitter_over_a_floor(true), Algorithm::Pt, 2048, 1);
+    for (k, &(m, se)) in pt.iter().enumerate() {
+        assert!(m > 0.0 && se / m < 0.01, "PT region {k}: {m} ± {se}");
+    }
+    // Both halves are lit alike (the scene is symmetric through the emitter's plane).
+    let z = z_score(pt[0], pt[1]);
+    eprintln!("PT halves: {:.5} and {:.5} (z = {z:+.2})", pt[0].0, pt[1].0);
+    assert!(z.abs() < 3.0, "the back half differs from the front half: z = {z:.2}");
+    let one_sided = floor_regions(emitter_over_a_floor(false), Algorithm::Pt, 2048, 2);
+    assert!(
+        one_sided[1].0 < 0.01 * one_sided[0].0,
+        "the one-sided emitter lights its back: {one_sided:?}"
+    );
+    let z = z_score(pt[0], one_sided[0]);
+    eprintln!(
+        "front half, two-sided vs one-sided: {:.5} vs {:.5} (z = {z:+.2})",
+        pt[0].0, one_sided[0].0
+    );
+    assert!(z.abs() < 3.0, "the front half changed with the back's emission: z = {z:.2}");
+    for (algorithm, spp, seed) in [
+        (Algorithm::Lt, 2048, 3),
+        (Algorithm::Bpt, 512, 4),
+        (Algorithm::Vcm, 512, 5),
+        (Algorithm::Ovcm, 512, 6),
+    ] {
+        let got = floor_regions(emitter_over_a_floor(true), algorithm, spp, seed);
+        for (k, (g, r)) in got.iter().zip(&pt).enumerate() {
+            let z = z_score(*g, *r);
+            eprintln!(
+                "{algorithm:?} region {k}: {:+.3} % (z = {z:+.2})",
+                100.0 * (g.0 / r.0 - 1.0)
+            );
+            assert!(g.1 / g.0 < 0.01, "{algorithm:?} region {k}: too coarse ({} ± {})", g.0, g.1);
+            assert!(z.abs() < 3.0, "{algorithm:?} region {k}: {} vs PT {} (z = {z:.2})", g.0, r.0);
+        }
+    }
+}
+
+/// `--strict`: an approximation is an error at its file:line, in `render`, `experiment` and
+/// `profile`, and nothing is written; without it the same scene renders with the warning, and
+/// a scene that needs no approximation renders under `--strict` as well.
+#[test]
+fn strict_turns_every_approximation_into_an_error_at_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let clean = "LookAt 0 0 -5  0 0 0  0 1 0\nCamera \"perspective\" \"float fov\" 40\n\
+                 Film \"rgb\" \"integer xresolution\" 8 \"integer yresolution\" 8\nWorldBegin\n\
+                 AttributeBegin\n  AreaLightSource \"diffuse\" \"rgb L\" [1 1 1]\n\
+                 Shape \"trianglemesh\" \"point3 P\" [-1 -1 1  1 -1 1  1 1 1  -1 1 1]\n\
+                 \"integer indices\" [0 2 1 0 3 2]\nAttributeEnd\n\
+                 Shape \"sphere\" \"float radius\" 0.5\n";
+    // Line 11: a stand-in material, and line 12: an ignored option.
+    let approximate = format!(
+        "{clean}Material \"coateddiffuse\" \"float roughness\" 0.1\nShape \"sphere\" \"float radius\" 0.2\n"
+    );
+    let approximate =
+        approximate.replace("WorldBegin\n", "Option \"bool wavefront\" true\nWorldBegin\n");
+    std::fs::write(dir.path().join("clean.pbrt"), clean).unwrap();
+    std::fs::write(dir.path().join("approximate.pbrt"), &approximate).unwrap();
+    let line = |needle: &str| approximate.lines().position(|l| l.contains(needle)).unwrap() + 1;
+    let (material, option) = (line("coateddiffuse"), line("Option"));
+    let at = |l: usize| format!("approximate.pbrt:{l}:");
+    let (material_at, option_at) = (at(material), at(option));
+    let render = ["render", "approximate.pbrt", "--iterations", "1", "-o", "out.exr"];
+    let o = ovcm(&[&render[..], &["--strict"]].concat(), dir.path());
+    refused_with(&o, &[&material_at, "coateddiffuse", &option_at, "Option", "--strict"]);
+    assert!(!stderr(&o).contains("warning:"), "{}", stderr(&o));
+    assert!(!dir.path().join("out.exr").exists(), "a refused render wrote its image");
+    for command in [
+        &["profile", "approximate.pbrt", "--iterations", "1", "--strict"][..],
+        &[
+            "experiment",
+            "approximate.pbrt",
+            "--algos",
+            "pt",
+            "--iterations",
+            "1",
+            "-o",
+            "exp",
+            "--strict",
+        ],
+    ] {
+        refused_with(&ovcm(command, dir.path()), &[&material_at, "--strict"]);
+    }
+    // Without --strict: warnings, and an image.
+    let o = ovcm(&render, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("warning:") && stderr(&o).contains(&material_at), "{}", stderr(&o));
+    assert!(dir.path().join("out.exr").exists());
+    // A scene without approximations renders under --strict.
+    let o = ovcm(
+        &["render", "clean.pbrt", "--iterations", "1", "-o", "clean.exr", "--strict"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dir.path().join("clean.exr").exists());
+}
+
 // ---- Bad input: each an error at file:line:column (or naming the file), none a panic. ----
 
 fn load_error(files: &[(&str, &[u8])]) -> String {
@@ -491,4 +638,26 @@ fn the_film_filename_and_pixel_samples_are_render_defaults() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(given.is_file());
     assert_eq!(json(&stats)["spp"], 2);
+}
+
+/// The real killeroo (pbrt-v4-scenes `killeroos/`, not in this repository: its licence)
+/// subdivides to pbrt's counts, V + E vertices and 4F triangles a level: 16,899 and 33,264
+/// after `killeroo.pbrt`'s 1 level, 267,189 and 532,224 after `killeroo3.pbrt`'s 3 (counted
+/// from the control mesh's 4,290 vertices, 8,316 triangles and 12,609 edges). Run with
+/// `OVCM_PBRT_SCENES=DIR cargo test --release --test pbrt_scenes -- --ignored` on a copy.
+#[test]
+#[ignore = "needs a copy of pbrt-v4-scenes: OVCM_PBRT_SCENES=DIR"]
+fn the_killeroo_subdivides_to_pbrts_counts() {
+    let dir = PathBuf::from(std::env::var("OVCM_PBRT_SCENES").expect("OVCM_PBRT_SCENES=DIR"));
+    for (file, vertices, triangles) in
+        [("killeroo-simple.pbrt", 16_899, 33_264), ("killeroo-gold.pbrt", 267_189, 532_224)]
+    {
+        let data = load_scene_with_warnings(&dir.join("killeroos").join(file)).unwrap().data;
+        let subdivided: Vec<_> =
+            data.meshes.iter().filter(|m| m.triangles.len() == triangles).collect();
+        assert!(!subdivided.is_empty(), "{file}: no mesh of {triangles} triangles");
+        for m in subdivided {
+            assert_eq!(m.positions.len(), vertices, "{file}: {}", m.name);
+        }
+    }
 }

@@ -59,8 +59,10 @@ struct AreaLight {
 #[derive(Debug, Clone)]
 struct State {
     ctm: Mat4,
-    /// `ActiveTransform`: whether transforms apply to the start time (the only one used).
+    /// `ActiveTransform`: whether transforms apply to the start time (the only one used)
+    /// and to the end time (where they differ, pbrt blurs the motion between the two).
     start_active: bool,
+    end_active: bool,
     reverse: bool,
     material: MatRef,
     area: Option<AreaLight>,
@@ -179,6 +181,7 @@ impl<'a> Builder<'a> {
             state: State {
                 ctm: Mat4::IDENTITY,
                 start_active: true,
+                end_active: true,
                 reverse: false,
                 material: MatRef::Default,
                 area: None,
@@ -222,10 +225,25 @@ impl<'a> Builder<'a> {
     }
 
     fn transform(&mut self, st: &Statement, m: Mat4) {
+        self.motion_note(st);
         if self.state.start_active {
             self.state.ctm *= m;
-        } else {
-            self.note(st.pos, "motion", "transforms for the end time (motion blur) are ignored");
+        }
+    }
+
+    /// A transform for one of the two times only: pbrt would blur the motion between them;
+    /// ovcm renders the start time's transform.
+    fn motion_note(&mut self, st: &Statement) {
+        if self.state.start_active != self.state.end_active {
+            let which = if self.state.start_active { "start" } else { "end" };
+            self.note(
+                st.pos,
+                "motion",
+                format!(
+                    "a transform for the {which} time only (ActiveTransform): no motion blur, \
+                     the start time's transform is rendered"
+                ),
+            );
         }
     }
 
@@ -292,12 +310,14 @@ impl<'a> Builder<'a> {
                 self.transform(&st, m);
             }
             "Transform" => {
+                self.motion_note(&st);
                 if self.state.start_active {
                     self.state.ctm = Self::matrix(&st);
                 }
             }
             "ConcatTransform" => self.transform(&st, Self::matrix(&st)),
             "Identity" => {
+                self.motion_note(&st);
                 if self.state.start_active {
                     self.state.ctm = Mat4::IDENTITY;
                 }
@@ -317,8 +337,9 @@ impl<'a> Builder<'a> {
                 }
             },
             "ActiveTransform" => match string(a, 0) {
-                "StartTime" | "All" => self.state.start_active = true,
-                "EndTime" => self.state.start_active = false,
+                "StartTime" => (self.state.start_active, self.state.end_active) = (true, false),
+                "EndTime" => (self.state.start_active, self.state.end_active) = (false, true),
+                "All" => (self.state.start_active, self.state.end_active) = (true, true),
                 other => {
                     return Err(err(
                         st.pos,
@@ -345,6 +366,7 @@ impl<'a> Builder<'a> {
                         if want == Scope::Transform {
                             self.state.ctm = saved.ctm;
                             self.state.start_active = saved.start_active;
+                            self.state.end_active = saved.end_active;
                         } else {
                             self.state = saved;
                         }
@@ -1125,21 +1147,23 @@ impl<'a> Builder<'a> {
         Ok(())
     }
 
-    /// The emission of a shape made now, and whether it may emit here.
-    fn shape_emission(&mut self, st: &Statement) -> Rgb {
-        let Some(area) = self.state.area else { return Rgb::ZERO };
+    /// The emission of a shape made now (zero where it may not emit), and whether its back
+    /// emits too: `"twosided"` area lights on triangle shapes (`mesh`); ovcm's sphere
+    /// lights emit from their outside only.
+    fn shape_emission(&mut self, st: &Statement, mesh: bool) -> (Rgb, bool) {
+        let Some(area) = self.state.area else { return (Rgb::ZERO, false) };
         if self.object.is_some() {
             self.note(st.pos, "instanced light", "an area light inside ObjectBegin: pbrt-v4 does not instance area lights; the shape does not emit");
-            return Rgb::ZERO;
+            return (Rgb::ZERO, false);
         }
-        if area.two_sided {
+        if area.two_sided && !mesh {
             self.note(
                 st.pos,
-                "twosided",
-                "AreaLightSource \"twosided\": ovcm's area lights emit from their front only",
+                "twosided sphere",
+                "AreaLightSource \"twosided\" on a sphere: ovcm's sphere lights emit from their outside only",
             );
         }
-        area.radiance
+        (area.radiance, area.two_sided && mesh && area.radiance.max_element() > 0.0)
     }
 
     fn add_mesh(
@@ -1152,7 +1176,7 @@ impl<'a> Builder<'a> {
             self.note(st.pos, "interface", "a shape with the \"interface\" material (or an index-matched dielectric) is left out: ovcm has no media to bound");
             return Ok(());
         };
-        let emission = self.shape_emission(st);
+        let (emission, two_sided) = self.shape_emission(st, true);
         let ctm = self.state.ctm;
         let mut positions = mesh.positions;
         for p in &mut positions {
@@ -1193,7 +1217,12 @@ impl<'a> Builder<'a> {
         let mesh = Mesh { name, positions, normals, triangles, material, emission };
         match &mut self.object {
             Some((_, shapes)) => shapes.meshes.push(mesh),
-            None => self.world.meshes.push(mesh),
+            None => {
+                self.world.meshes.push(mesh);
+                if two_sided {
+                    self.lights.push(LightData::MeshBack { mesh: self.world.meshes.len() - 1 });
+                }
+            }
         }
         Ok(())
     }
@@ -1203,7 +1232,7 @@ impl<'a> Builder<'a> {
             self.note(st.pos, "interface", "a shape with the \"interface\" material (or an index-matched dielectric) is left out: ovcm has no media to bound");
             return Ok(());
         };
-        let emission = self.shape_emission(st);
+        let (emission, _) = self.shape_emission(st, false);
         let ctm = self.state.ctm;
         let center = ctm.transform_point3(Vec3::ZERO);
         let l = Mat3::from_mat4(ctm);
@@ -1324,7 +1353,7 @@ pub fn mirror_rest(spheres: &mut [Sphere], lights: &mut [LightData], m: &Mat4) {
             LightData::Directional { direction, .. } => {
                 *direction = m.transform_vector3(*direction)
             }
-            LightData::Environment { .. } => {}
+            LightData::Environment { .. } | LightData::MeshBack { .. } => {}
         }
     }
 }
