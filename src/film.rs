@@ -77,6 +77,14 @@ pub struct Film {
 /// outweigh rayon's scheduling.
 const FILM_CHUNK: usize = 4096;
 
+/// Whether every channel is finite, without a branch per channel: `x − x` is 0 for a finite
+/// `x` and NaN for an infinity or a NaN, and a NaN makes the sum NaN.
+#[inline]
+#[allow(clippy::eq_op)] // `c - c` is the test
+fn finite(c: Rgb) -> bool {
+    (c - c).element_sum() == 0.0
+}
+
 fn pixel_count(width: u32, height: u32) -> usize {
     width as usize * height as usize
 }
@@ -157,28 +165,40 @@ impl Film {
             .zip(estimates.par_chunks(FILM_CHUNK))
             .enumerate()
             .map(|(chunk, ((((sum, splat_sum), sum_sq), count), estimates))| {
-                let splats = splats.map(|s| &s[chunk * FILM_CHUNK..][..estimates.len()]);
+                let pixels = sum.iter_mut().zip(sum_sq.iter_mut()).zip(count.iter_mut());
                 let mut skipped = 0;
-                for (i, &camera) in estimates.iter().enumerate() {
+                match splats.map(|s| &s[chunk * FILM_CHUNK..][..estimates.len()]) {
                     // Without splats (path tracing) the splat sums stay zero: adding 0 to
                     // them, and to the combined estimate, would change nothing.
-                    let splat = splats.map(|s| s[i]);
-                    if !camera.is_finite() || !splat.is_none_or(|s| s.is_finite()) {
-                        skipped += 1;
-                        continue;
-                    }
-                    let camera = camera.as_dvec3();
-                    let combined = match splat {
-                        Some(splat) => {
-                            let splat = splat.as_dvec3();
-                            splat_sum[i] += splat;
-                            camera + splat
+                    None => {
+                        for (((sum, sum_sq), count), &camera) in pixels.zip(estimates) {
+                            if !finite(camera) {
+                                skipped += 1;
+                                continue;
+                            }
+                            let camera = camera.as_dvec3();
+                            *sum += camera;
+                            *sum_sq += camera * camera;
+                            *count += 1;
                         }
-                        None => camera,
-                    };
-                    sum[i] += camera;
-                    sum_sq[i] += combined * combined;
-                    count[i] += 1;
+                    }
+                    Some(splats) => {
+                        let pixels = pixels.zip(splat_sum.iter_mut()).zip(estimates.iter());
+                        for ((((sum, sum_sq), count), splat_sum), (&camera, &splat)) in
+                            pixels.zip(splats).map(|((p, e), s)| (p, (e, s)))
+                        {
+                            if !finite(camera) || !finite(splat) {
+                                skipped += 1;
+                                continue;
+                            }
+                            let (camera, splat) = (camera.as_dvec3(), splat.as_dvec3());
+                            *splat_sum += splat;
+                            let combined = camera + splat;
+                            *sum += camera;
+                            *sum_sq += combined * combined;
+                            *count += 1;
+                        }
+                    }
                 }
                 skipped
             })
