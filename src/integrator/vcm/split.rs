@@ -37,8 +37,23 @@ impl SplitWeights {
         V: split_path::SubPathRecords + ?Sized,
         L: split_path::SubPathRecords + ?Sized,
     {
+        self.weight_counting(view, light, own, self.count)
+    }
+
+    /// [`Self::weight`] with merges counting `count` (a merge's own VCM* density).
+    fn weight_counting<V, L>(
+        &self,
+        view: &Side<V>,
+        light: &Side<L>,
+        own: Own,
+        count: MergeCount,
+    ) -> f32
+    where
+        V: split_path::SubPathRecords + ?Sized,
+        L: split_path::SubPathRecords + ?Sized,
+    {
         profile::time(Kind::Mis, || {
-            split_path::balance_weight(view, light, own, &self.setup, self.count) as f32
+            split_path::balance_weight(view, light, own, &self.setup, count) as f32
         })
     }
 
@@ -378,7 +393,7 @@ impl Weights for SplitWeights {
             count => count,
         };
         light_side.other_footprint = self.across(y.footprint, camera_fwd_w, photon.distance_prev);
-        SplitWeights { count, ..*self }.weight(&view_side, &light_side, Own::ViewMerge)
+        self.weight_counting(&view_side, &light_side, Own::ViewMerge, count)
     }
 }
 
