@@ -14,6 +14,8 @@
 # default), 128² with 262144 light paths (512²'s photons per merge disc), 512² (time only).
 #   scripts/ovcm-cost.sh [SCENE ...]        (default: cornell-box veach-bidir glossy)
 #   COST_K=2 COST_REPEATS=3 COST_CONFIGS="128 128x262144 512" scripts/ovcm-cost.sh glossy
+# The timed runs take COST_TIME_K steady-state iterations (default: 16 at 256² and below, where
+# two iterations last less than the spread between runs; COST_K above).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # OVCM=PATH measures that binary (e.g. a copy of an earlier build) instead of building this one.
@@ -88,18 +90,19 @@ PY
             done
         fi
         [ "$with_time" = 1 ] || continue
+        time_k=${COST_TIME_K:-$([[ ${config%%x*} -le 256 ]] && echo 16 || echo "$k")}
         for threads in 1 2; do
             # Interleaved: every repeat runs each algorithm once, in turn.
             declare -A best=()
             for _ in $(seq "$repeats"); do
                 for algo in "${algos[@]}"; do
                     t1=$(seconds "$scene" "$algo" "$config" 1 "$threads")
-                    tk=$(seconds "$scene" "$algo" "$config" $((k + 1)) "$threads")
-                    per=$(python3 -c "print(max(($tk - $t1) / $k, 1e-9))")
+                    tk=$(seconds "$scene" "$algo" "$config" $((time_k + 1)) "$threads")
+                    per=$(python3 -c "print(max(($tk - $t1) / $time_k, 1e-9))")
                     best[$algo]=$(python3 -c "print(min($per, ${best[$algo]:-1e30}))")
                 done
             done
-            line="| $threads thread(s): seconds an iteration, best of $repeats |"
+            line="| $threads thread(s): seconds an iteration over $time_k, best of $repeats |"
             for algo in "${algos[@]}"; do
                 line="$line $algo $(python3 -c "print(f'{${best[$algo]}:.4f} ({${best[$algo]}/${best[vcm]}:.3f})')") |"
             done
