@@ -484,35 +484,10 @@ impl Scene {
 /// (`--radius` × this radius) and a distant light's emission disk depend on the geometry
 /// alone. A scene without geometry gets a sphere at the camera.
 fn bounding_sphere(data: &SceneData) -> SceneBounds {
-    let mut lo = Vec3::splat(f32::INFINITY);
-    let mut hi = Vec3::splat(f32::NEG_INFINITY);
-    for p in data.meshes.iter().flat_map(|m| m.positions.iter()) {
-        lo = lo.min(*p);
-        hi = hi.max(*p);
-    }
-    for s in &data.spheres {
-        lo = lo.min(s.center - Vec3::splat(s.radius));
-        hi = hi.max(s.center + Vec3::splat(s.radius));
-    }
+    let (mut lo, mut hi) = bounds(&data.meshes, &data.spheres);
     // Instances: each prototype's box, its corners placed by each instance.
-    let boxes: Vec<(Vec3, Vec3)> = data
-        .instancing
-        .prototypes
-        .iter()
-        .map(|p| {
-            let mut lo = Vec3::splat(f32::INFINITY);
-            let mut hi = Vec3::splat(f32::NEG_INFINITY);
-            for q in p.meshes.iter().flat_map(|m| m.positions.iter()) {
-                lo = lo.min(*q);
-                hi = hi.max(*q);
-            }
-            for s in &p.spheres {
-                lo = lo.min(s.center - Vec3::splat(s.radius));
-                hi = hi.max(s.center + Vec3::splat(s.radius));
-            }
-            (lo, hi)
-        })
-        .collect();
+    let boxes: Vec<(Vec3, Vec3)> =
+        data.instancing.prototypes.iter().map(|p| bounds(&p.meshes, &p.spheres)).collect();
     for instance in &data.instancing.instances {
         let Some(&(plo, phi)) = boxes.get(instance.prototype as usize) else { continue };
         if plo.cmpgt(phi).any() {
@@ -535,6 +510,21 @@ fn bounding_sphere(data: &SceneData) -> SceneBounds {
     }
     let center = (lo + hi) * 0.5;
     SceneBounds { center, radius: ((hi - lo).length() * 0.5).max(1e-3) }
+}
+
+/// The axis-aligned box (low and high corners) of `meshes` and `spheres`; empty: +∞ and −∞.
+fn bounds(meshes: &[Mesh], spheres: &[Sphere]) -> (Vec3, Vec3) {
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for p in meshes.iter().flat_map(|m| m.positions.iter()) {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    for s in spheres {
+        lo = lo.min(s.center - Vec3::splat(s.radius));
+        hi = hi.max(s.center + Vec3::splat(s.radius));
+    }
+    (lo, hi)
 }
 
 /// Builds one Embree scene per prototype and an instance of it in `builder` per placement;
