@@ -11,7 +11,7 @@
 //! ignored.
 
 use crate::integrator;
-use crate::integrator::vcm::{LightPathInfo, LightVertex, SubPathDensities, VertexRef, Weighting};
+use crate::integrator::vcm::{LightPathInfo, LightVertex, SubPathDensities, Weighting};
 use crate::settings::RenderSettings;
 use crate::spectrum::Rgb;
 use glam::DVec3;
@@ -27,9 +27,10 @@ const LOOP_PER_PIXEL: u64 = 2 * size_of::<Rgb>() as u64;
 const OUTPUT_PER_PIXEL: u64 = 2 * size_of::<Rgb>() as u64 + 3;
 /// With sum layers: nine `f32` high/low pairs and a `u32` count per pixel.
 const SUM_LAYERS_PER_PIXEL: u64 = 19 * 4;
-/// The photon map per photon: its reference in the build input and in tree order, the
-/// kd-tree's node (position and split axis, 16 bytes) and its build scratch (the axis, 1 byte).
-const KD_TREE_PER_PHOTON: u64 = 2 * size_of::<VertexRef>() as u64 + 16 + 1;
+/// The photon map per photon besides the photon itself (in the build input and in tree
+/// order, `Weighting::photon_bytes`): the kd-tree's node (position and split axis, 16 bytes)
+/// and its build scratch (the axis, 1 byte).
+const KD_TREE_PER_PHOTON: u64 = 16 + 1;
 /// A light-tracing splat recorded by a chunk: pixel index and value.
 const SPLAT_RECORD: u64 = (size_of::<u32>() + size_of::<Rgb>()) as u64;
 /// Embree's BVH and the per-triangle light records, per triangle (a generous average).
@@ -96,7 +97,12 @@ pub fn estimate(settings: &RenderSettings, triangles: usize, sum_layers: bool) -
             parts.push(("splats", records.saturating_add(per_pixel(size_of::<Rgb>() as u64))));
         }
         if mode.merges() {
-            parts.push(("photon map", count.saturating_mul(KD_TREE_PER_PHOTON)));
+            let per_photon = 2 * weighting.photon_bytes() as u64 + KD_TREE_PER_PHOTON;
+            parts.push(("photon map", count.saturating_mul(per_photon)));
+            let records = weighting.merge_record_bytes(settings.max_depth);
+            if records > 0 {
+                parts.push(("merge records", paths.saturating_mul(records)));
+            }
         }
     }
     if let Some(cells) = weighting.rule.density_cells() {
@@ -315,10 +321,14 @@ mod tests {
         // OVCM's split evaluator keeps each vertex's densities beside it; BPT builds no map.
         let ovcm = RenderSettings { algorithm: Algorithm::Ovcm, ..vcm.clone() };
         let densities = size_of::<LightVertex>() + size_of::<SubPathDensities>();
-        assert_eq!(
-            part(&estimate(&ovcm, 0, false), "light vertices"),
-            10_000_000 * densities as u64
-        );
+        let o = estimate(&ovcm, 0, false);
+        assert_eq!(part(&o, "light vertices"), 10_000_000 * densities as u64);
+        // Its photons carry what a merge reads (a reference, 28 bytes of the vertex and the
+        // 40-byte light side); each vertex has one more light side in the chunk, and each
+        // sub-path at most (10 − 1)(10 − 2)/2 = 36 predecessor records of 16 bytes.
+        assert_eq!(part(&o, "photon map"), 10_000_000 * (2 * 76 + 17));
+        assert_eq!(part(&o, "merge records"), 1_000_000 * (10 * 40 + 36 * 16));
+        assert!(!v.parts.iter().any(|(n, _)| *n == "merge records"));
         let bpt = RenderSettings { algorithm: Algorithm::Bpt, ..vcm.clone() };
         assert!(!estimate(&bpt, 0, false).parts.iter().any(|(n, _)| *n == "photon map"));
         // Light tracing splats its sub-paths as it traces them and keeps no vertices;

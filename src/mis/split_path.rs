@@ -97,7 +97,7 @@ impl SideRule {
     /// The connection that keeps y_0 … y_{m−1} on this side, y_m moved to the other: how often
     /// it counts (light tracing nΦ, the others once), 0 if it is not a technique
     /// (`previous_delta`: y_{m−1} is a delta vertex).
-    fn connection(&self, m: usize, y: &SubPathDensities, previous_delta: bool) -> f64 {
+    pub(super) fn connection(&self, m: usize, y: &SubPathDensities, previous_delta: bool) -> f64 {
         let (valid, count) = if m == 0 {
             (self.source_hittable, 1.0)
         } else if m == 1 && self.is_view {
@@ -113,7 +113,7 @@ impl SideRule {
     }
 
     /// Whether a merge at y_m is a technique.
-    fn merges(&self, m: usize, y: &SubPathDensities) -> bool {
+    pub(super) fn merges(&self, m: usize, y: &SubPathDensities) -> bool {
         m >= 1 && self.set.merges && !y.delta
     }
 
@@ -352,6 +352,49 @@ where
     }
 }
 
+/// The light side's part of a merge's weight, when it was prepared with the photon
+/// (`photon_side`) instead of walked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LightTerms {
+    /// Every technique that moves the joint into the light side, relative to the joint's.
+    pub total: f64,
+    /// Whether the light side's joint vertex can take part in the joint's connection.
+    pub joint_connects: bool,
+}
+
+/// The weight of the merge at the view side's last vertex whose light side was prepared with
+/// its photon (`photon_side`): the view side walked as [`balance_weight`] walks it, the light
+/// side's terms `light` read. Merges count `count`: the uniform count or OVCM without bands
+/// (VCM* and the bands need the light walk itself).
+pub fn prepared_merge_weight<V>(
+    view: &Side<V>,
+    light: LightTerms,
+    setup: &MergeSetup,
+    count: MergeCount,
+) -> f64
+where
+    V: SubPathRecords + ?Sized,
+{
+    let a = view.vertices.count();
+    if a < 2 {
+        return 0.0;
+    }
+    let y = view.vertices.densities(a - 1);
+    let joint =
+        if view.rule.set.connections && !y.delta && light.joint_connects { 1.0 } else { 0.0 };
+    let count = match count {
+        MergeCount::Ovcm { reuse, epsilon } => Count::Ovcm { reuse, epsilon },
+        MergeCount::Uniform(n) | MergeCount::VcmStar { light_paths: n, .. } => Count::Uniform(n),
+    };
+    let v = walk(view, setup, count);
+    let total = joint + v.total + light.total;
+    if v.merge_at_joint > 0.0 && total.is_finite() {
+        v.merge_at_joint / total
+    } else {
+        0.0
+    }
+}
+
 /// A [`MergeCount`] with VCM*'s path factor worked out.
 #[derive(Clone, Copy)]
 enum Count {
@@ -503,18 +546,18 @@ where
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::mis::full_path::tests::random_path;
     use crate::mis::full_path::{FullPath, Reuse, Technique};
     use crate::sampling::Sampler;
 
-    const EPSILON: f32 = 1e-2;
+    pub(crate) const EPSILON: f32 = 1e-2;
 
     /// The sub-paths of `path` split after x_{s−1}: the view side x_0 … x_{s−1} and the light
     /// side x_k … x_s, as the engine would have stored them (own densities from their own
     /// source, footprints grown, vertices completed by the side's rule).
-    fn sides(
+    pub(crate) fn sides(
         path: &FullPath,
         s: usize,
         set: TechniqueSet,

@@ -3,6 +3,7 @@
 //! under the iteration's reuse rule. The reference the other evaluators are tested against,
 //! and the evaluator of the rules only it can weigh (the correlation-aware ones).
 
+use super::light_path::LightChunk;
 use super::photon_in;
 use super::record::Densities;
 use super::vertex::{toward_source_area, LightEnd, LightPathInfo};
@@ -10,7 +11,7 @@ use super::view_path::ViewVertex;
 use super::weights::{
     CameraLink, DistantEnd, EmitterHit, EnvironmentHit, Link, MergeSample, NextEvent, Weights,
 };
-use super::{IterationConstants, Vcm};
+use super::{IterationConstants, Vcm, VertexRef};
 use crate::mis::full_path::{FullPath, FullVertex, Technique, TechniqueSet};
 use crate::mis::reuse::IterationReuse;
 use crate::mis::sub_path::SubPathDensities;
@@ -274,6 +275,11 @@ impl Weights for FullPathWeights {
     type Kept = Densities;
     type Scratch = GeneralPath;
     const KEEPS_DENSITIES: bool = true;
+    type Photon = VertexRef;
+
+    fn photon(&self, _: &LightChunk, r: VertexRef) -> VertexRef {
+        r
+    }
 
     fn for_pass(engine: &Vcm, k: &IterationConstants) -> FullPathWeights {
         FullPathWeights { reuse: k.reuse, set: engine.techniques }
@@ -331,9 +337,14 @@ impl Weights for FullPathWeights {
         path.weight(&self.reuse, &self.set, Technique::Connection { s: 1 })
     }
 
-    fn merge(&self, at: &ViewVertex, merge: &MergeSample, path: &mut GeneralPath) -> f32 {
+    fn merge(
+        &self,
+        at: &ViewVertex,
+        merge: &MergeSample<VertexRef>,
+        path: &mut GeneralPath,
+    ) -> f32 {
         let (camera_fwd_w, camera_rev_w) = (merge.camera_fwd_w, merge.camera_rev_w);
-        let LightEnd { path: light, info, .. } = photon_in(merge.chunks, merge.photon);
+        let LightEnd { path: light, info, .. } = photon_in(merge.chunks, *merge.photon);
         path.merge(at.view, light, info, camera_fwd_w, camera_rev_w);
         path.weight(&self.reuse, &self.set, Technique::Merge { i: at.view.len() - 1 })
     }

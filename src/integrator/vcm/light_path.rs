@@ -9,6 +9,7 @@ use crate::embree::Ray;
 use crate::footprint::Footprint;
 use crate::light::Light;
 use crate::material::{Bsdf, TransportMode};
+use crate::mis::photon_side::{PathSteps, PhotonSide, Predecessor};
 use crate::mis::vcm_sums::PartialSums;
 use crate::sampling::Sampler;
 use crate::scene::SurfaceHit;
@@ -27,6 +28,13 @@ pub(super) struct LightChunk {
     /// The vertices' MIS densities, index for index, when the split or the general evaluator
     /// weighs (empty with the constant-cost weights, which do not read them).
     pub(super) densities: Vec<SubPathDensities>,
+    /// The split evaluator's merge records (OVCM at δ = 0, the uniform count): each vertex's
+    /// light side prepared for merges, index for index, and the predecessors they refer to
+    /// (`crate::mis::photon_side`); empty with the other weights.
+    pub(super) photon_sides: Vec<PhotonSide>,
+    pub(super) predecessors: Vec<Predecessor>,
+    /// The split evaluator's scratch for one sub-path's steps while its photons are prepared.
+    pub(super) path_steps: PathSteps,
     /// Vertex ranges relative to the chunk.
     pub(super) paths: Vec<LightPathInfo>,
     pub(super) splats: SplatBands,
@@ -281,7 +289,7 @@ impl<W: Weights> VcmPass<'_, W> {
     /// Light tracing (s = 1) of the stored vertices of `chunk`, once their densities are
     /// complete: the same connections, in the same order, as while tracing.
     pub(super) fn light_trace_stored(&self, chunk: &mut LightChunk) {
-        let LightChunk { vertices, densities, paths, splats, rays } = chunk;
+        let LightChunk { vertices, densities, paths, splats, rays, .. } = chunk;
         let scratch = &mut W::Scratch::default();
         for v in vertices.iter().filter(|v| self.light_traces(v)) {
             let info = &paths[v.path as usize % LIGHT_CHUNK];

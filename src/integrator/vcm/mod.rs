@@ -5,7 +5,9 @@
 //!
 //! Per iteration: `nΦ` light sub-paths are traced in parallel chunks, which are the one store
 //! of their vertices (light tracing splatted by image band, the bands summed in parallel), a
-//! kd-tree of references to those vertices is built (the photons), then one view sub-path per
+//! kd-tree of the photons is built (each a reference to its vertex; with the split evaluator
+//! also what a merge reads of it: its arrival and its light side, prepared when its sub-path
+//! was traced, `crate::mis::photon_side`), then one view sub-path per
 //! pixel connects to the light source (next-event estimation), to the vertices of "its" light
 //! sub-path, and merges with the photons near each of its vertices.
 //!
@@ -50,7 +52,7 @@ use rayon::iter::{
     ParallelIterator,
 };
 use record::SubPathRecorder;
-use split::SplitWeights;
+use split::{SplitPhoton, SplitWeights};
 use std::f32::consts::PI;
 use std::sync::{Mutex, OnceLock, RwLock, RwLockReadGuard};
 use vertex::{LightEnd, SubPath};
@@ -85,6 +87,30 @@ impl Weighting {
     /// Plain VCM's: every merge counting nΦ, the constant-cost partial sums.
     pub const PARTIAL_SUMS: Weighting =
         Weighting { rule: ReuseRule::Uniform, evaluator: Evaluator::PartialSums };
+
+    /// Bytes of one photon in the photon map (a reference, and with the split evaluator the
+    /// light side its merges read).
+    pub fn photon_bytes(&self) -> usize {
+        match self.evaluator {
+            Evaluator::Split => std::mem::size_of::<SplitPhoton>(),
+            _ => std::mem::size_of::<VertexRef>(),
+        }
+    }
+
+    /// The split evaluator's merge records of one light sub-path of at most `max_depth`
+    /// stored vertices (0 unless it prepares them): each vertex's light side, and a
+    /// predecessor record for each of its predecessors beyond the nearest, at most
+    /// (D − 1)(D − 2) / 2 a sub-path.
+    pub fn merge_record_bytes(&self, max_depth: u32) -> u64 {
+        use crate::mis::photon_side::{PhotonSide, Predecessor};
+        if self.evaluator != Evaluator::Split || !self.rule.prepares_light_sides() {
+            return 0;
+        }
+        let depth = u64::from(max_depth);
+        let predecessors = depth.saturating_sub(1) * depth.saturating_sub(2) / 2;
+        depth * std::mem::size_of::<PhotonSide>() as u64
+            + predecessors * std::mem::size_of::<Predecessor>() as u64
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -145,9 +171,65 @@ pub struct Vcm {
 #[derive(Default)]
 struct Buffers {
     chunks: Vec<LightChunk>,
-    photons: Vec<VertexRef>,
-    tree: KdTree<VertexRef>,
+    /// The photon map's buffers, of the photon type the engine's evaluator uses.
+    references: PhotonBuffers<VertexRef>,
+    split_photons: PhotonBuffers<SplitPhoton>,
     splats: Vec<Rgb>,
+}
+
+/// The photon map and its build input.
+struct PhotonBuffers<P> {
+    photons: Vec<P>,
+    tree: KdTree<P>,
+}
+
+impl<P> Default for PhotonBuffers<P> {
+    fn default() -> Self {
+        PhotonBuffers { photons: Vec::new(), tree: KdTree::default() }
+    }
+}
+
+/// What the photon map holds of a light vertex: a reference to it, and whatever the
+/// evaluator reads of it for every merge (kept beside it in the tree, in the order of the
+/// tree's items, so that a merge disc's photons are close in memory).
+trait Photon: Copy + Send + Sync + 'static {
+    /// The light vertex.
+    fn vertex(&self) -> VertexRef;
+
+    /// What every merge reads of the light vertex, from `chunks` or kept with the photon.
+    fn arrival(&self, chunks: &[LightChunk]) -> Arrival;
+
+    /// The engine's spare buffers for photons of this type.
+    fn buffers(buffers: &mut Buffers) -> &mut PhotonBuffers<Self>;
+}
+
+/// What a merge reads of a photon's light vertex whatever its weight: its path length, the
+/// direction the light came from and the light's throughput.
+#[derive(Debug, Clone, Copy)]
+struct Arrival {
+    pub(super) path_length: u32,
+    pub(super) wo: Vec3,
+    pub(super) throughput: Rgb,
+}
+
+impl Arrival {
+    pub(super) fn of(v: &LightVertex) -> Arrival {
+        Arrival { path_length: v.path_length, wo: v.wo, throughput: v.throughput }
+    }
+}
+
+impl Photon for VertexRef {
+    fn vertex(&self) -> VertexRef {
+        *self
+    }
+
+    fn arrival(&self, chunks: &[LightChunk]) -> Arrival {
+        Arrival::of(pass_vertex(chunks, *self))
+    }
+
+    fn buffers(buffers: &mut Buffers) -> &mut PhotonBuffers<Self> {
+        &mut buffers.references
+    }
 }
 
 /// `x > 0`, false for NaN: densities that fail it end the path or skip the technique.
@@ -239,8 +321,8 @@ struct VcmPass<'a, W: Weights> {
     /// `--aov`'s copy of the light sub-paths with their densities, when the store has none
     /// (traced again, the same paths, on the first probe).
     probe_store: OnceLock<Vec<LightChunk>>,
-    /// The photon map: references to the chunks' connectable vertices.
-    photons: Option<KdTree<VertexRef>>,
+    /// The photon map: the chunks' connectable vertices, as the evaluator's photons.
+    photons: Option<KdTree<W::Photon>>,
     splats: Option<Vec<Rgb>>,
     /// VCM*'s density, read-only during the camera pass.
     density: Option<RwLockReadGuard<'a, PhotonDensity>>,
@@ -256,7 +338,7 @@ impl<W: Weights> Drop for VcmPass<'_, W> {
         let mut buffers = std::mem::take(&mut self.leftover);
         buffers.chunks = std::mem::take(&mut self.chunks);
         if let Some(tree) = self.photons.take() {
-            buffers.tree = tree;
+            W::Photon::buffers(&mut buffers).tree = tree;
         }
         if let Some(splats) = self.splats.take() {
             buffers.splats = splats;
@@ -357,20 +439,23 @@ impl Vcm {
             image
         });
         if self.use_vm {
-            let mut photons = std::mem::take(&mut buffers.photons);
-            let mut tree = std::mem::take(&mut buffers.tree);
-            let chunks = &pass.chunks;
+            let spare = W::Photon::buffers(&mut buffers);
+            let mut photons = std::mem::take(&mut spare.photons);
+            let mut tree = std::mem::take(&mut spare.tree);
+            let (chunks, weights) = (&pass.chunks, &pass.weights);
             profile::time(Kind::PhotonMapBuild, || {
                 photons.clear();
                 photons.par_extend(chunks.par_iter().enumerate().flat_map_iter(|(c, chunk)| {
-                    let (chunk, count) = (c as u32, chunk.vertices.len() as u32);
-                    (0..count).map(move |index| VertexRef { chunk, index })
+                    let count = chunk.vertices.len() as u32;
+                    (0..count).map(move |index| {
+                        weights.photon(chunk, VertexRef { chunk: c as u32, index })
+                    })
                 }));
                 profile::count_items(Kind::PhotonMapBuild, photons.len() as u64);
-                tree.build_with(&mut photons, |r| pass_vertex(chunks, *r).position);
+                tree.build_with(&mut photons, |p| pass_vertex(chunks, p.vertex()).position);
             });
             pass.photons = Some(tree);
-            buffers.photons = photons;
+            W::Photon::buffers(&mut buffers).photons = photons;
         }
         pass.leftover = buffers;
         pass
@@ -395,6 +480,8 @@ impl<W: Weights> VcmPass<'_, W> {
     fn trace_chunk<R: SubPathRecorder>(&self, c: usize, chunk: &mut LightChunk, recorder: &R) {
         chunk.vertices.clear();
         chunk.densities.clear();
+        chunk.photon_sides.clear();
+        chunk.predecessors.clear();
         chunk.paths.clear();
         chunk.splats.reset(self.camera.pixel_count());
         chunk.rays = RayCounts::default();
@@ -415,6 +502,7 @@ impl<W: Weights> VcmPass<'_, W> {
             info.start = start as u32;
             info.end = chunk.vertices.len() as u32;
             info.densities = source as u32;
+            self.weights.prepare_photons(chunk, &info);
             chunk.paths.push(info);
         }
     }

@@ -5,11 +5,12 @@
 use super::pass_vertex;
 use super::record::{Densities, NoRecord};
 
+use super::light_path::LightChunk;
 use super::view_path::ViewVertex;
 use super::weights::{
     CameraLink, EmitterHit, EnvironmentHit, Link, MergeSample, NextEvent, Weights,
 };
-use super::{IterationConstants, Vcm};
+use super::{IterationConstants, Vcm, VertexRef};
 use crate::light::Light;
 use crate::mis::sub_path::SubPathDensities;
 use crate::mis::vcm_sums::{self, VcmWeights};
@@ -25,6 +26,11 @@ impl Weights for PartialSumWeights {
     type Kept = Densities;
     type Scratch = ();
     const KEEPS_DENSITIES: bool = false;
+    type Photon = VertexRef;
+
+    fn photon(&self, _: &LightChunk, r: VertexRef) -> VertexRef {
+        r
+    }
 
     fn for_pass(_: &Vcm, k: &IterationConstants) -> PartialSumWeights {
         PartialSumWeights { mis: k.mis }
@@ -108,12 +114,12 @@ impl Weights for PartialSumWeights {
         })
     }
 
-    fn merge(&self, at: &ViewVertex, merge: &MergeSample, _: &mut ()) -> f32 {
+    fn merge(&self, at: &ViewVertex, merge: &MergeSample<VertexRef>, _: &mut ()) -> f32 {
         profile::time(Kind::Mis, || {
             vcm_sums::merge_weight(
                 &self.mis,
                 &at.state.sums,
-                &pass_vertex(merge.chunks, merge.photon).sums,
+                &pass_vertex(merge.chunks, *merge.photon).sums,
                 merge.camera_fwd_w,
                 merge.camera_rev_w,
             )

@@ -5,7 +5,7 @@ use super::light_path::LightChunk;
 use super::vertex::LightEnd;
 use super::view_path::{ViewVertex, ViewVisitor};
 use super::weights::{MergeSample, Weights};
-use super::{photon_in, MergeProbe, RayCounts, VcmPass, VertexRef};
+use super::{photon_in, MergeProbe, Photon, RayCounts, VcmPass, VertexRef};
 use crate::embree::Ray;
 use crate::material::TransportMode;
 use crate::photon::KdTree;
@@ -70,7 +70,7 @@ impl<W: Weights> VcmPass<'_, W> {
 /// The probe's visitor.
 struct Probe<'p, 'a, W: Weights> {
     pass: &'p VcmPass<'a, W>,
-    photons: &'p KdTree<VertexRef>,
+    photons: &'p KdTree<W::Photon>,
     result: MergeProbe,
     /// The first vertex that can merge has been reported.
     first_done: bool,
@@ -111,7 +111,8 @@ impl<W: Weights> ViewVisitor for Probe<'_, '_, W> {
         }
         // The render's merges here: each photon within the radius, weighted as it is weighted.
         let (mut sum, mut total) = self.result.merge_reuse;
-        self.photons.for_each_within(at.surface.point, pass.k.radius, |&r| {
+        self.photons.for_each_within(at.surface.point, pass.k.radius, |item| {
+            let r = item.vertex();
             let photon = pass.vertex(r);
             if photon.path_length + state.path_length > max_depth {
                 return;
@@ -125,7 +126,7 @@ impl<W: Weights> ViewVisitor for Probe<'_, '_, W> {
             } else {
                 let merge = MergeSample {
                     chunks: &pass.chunks,
-                    photon: r,
+                    photon: item,
                     camera_fwd_w: eval.pdf_w_fwd,
                     camera_rev_w: eval.pdf_w_rev,
                 };
@@ -148,14 +149,15 @@ impl<W: Weights> ViewVisitor for Probe<'_, '_, W> {
 /// none is found.
 pub(super) fn nearest_photon<W: Weights>(
     pass: &VcmPass<W>,
-    photons: &KdTree<VertexRef>,
+    photons: &KdTree<W::Photon>,
     point: Vec3,
     radius: f32,
 ) -> Option<VertexRef> {
     let mut r = radius;
     for _ in 0..7 {
         let mut best: Option<(f32, VertexRef)> = None;
-        photons.for_each_within(point, r, |&photon| {
+        photons.for_each_within(point, r, |item| {
+            let photon = item.vertex();
             let d2 = pass.vertex(photon).position.distance_squared(point);
             if best.is_none_or(|(b, _)| d2 < b) {
                 best = Some((d2, photon));

@@ -4,6 +4,7 @@
 //! full path, so the two evaluators give the same weights. Its recorder keeps every sub-path
 //! vertex's densities with its footprint and prefix sums.
 
+use super::light_path::LightChunk;
 use super::photon_in;
 use super::record::{self, Densities, MakeRecord, Records, SubPathRecorder};
 use super::vertex::{toward_source_area, LightEnd, LightPathInfo};
@@ -11,9 +12,10 @@ use super::view_path::ViewVertex;
 use super::weights::{
     CameraLink, DistantEnd, EmitterHit, EnvironmentHit, Link, MergeSample, NextEvent, Weights,
 };
-use super::{IterationConstants, Vcm};
+use super::{Arrival, Buffers, IterationConstants, Photon, PhotonBuffers, Vcm, VertexRef};
 use crate::footprint::Footprint;
 use crate::mis::full_path::{MergeSetup, TechniqueSet};
+use crate::mis::photon_side::PhotonSide;
 use crate::mis::split_path::{self, MergeCount, Own, Side, SideRule, Step};
 use crate::mis::sub_path::SubPathDensities;
 use crate::timing::{self as profile, Kind};
@@ -29,6 +31,34 @@ pub(super) struct SplitWeights {
     pub(super) view_rule: SideRule,
     /// The light side's rules, of sources that view sub-paths cannot ([0]) and can ([1]) hit.
     light_rules: [SideRule; 2],
+    /// Whether merges read their light side prepared with the photon (`PhotonSide`): every
+    /// count but VCM*'s and the bands', which walk it.
+    prepared_merges: bool,
+}
+
+/// A photon of the split evaluator: the light vertex, and its light side prepared for merges
+/// (unused by VCM* and the bands, which walk the vertex's sub-path).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SplitPhoton {
+    vertex: VertexRef,
+    arrival: Arrival,
+    side: PhotonSide,
+}
+
+impl Photon for SplitPhoton {
+    fn vertex(&self) -> VertexRef {
+        self.vertex
+    }
+
+    /// Kept with the photon: a merge disc's photons are then read in the tree's order, and
+    /// their light vertices not at all.
+    fn arrival(&self, _: &[LightChunk]) -> Arrival {
+        self.arrival
+    }
+
+    fn buffers(buffers: &mut Buffers) -> &mut PhotonBuffers<Self> {
+        &mut buffers.split_photons
+    }
 }
 
 impl SplitWeights {
@@ -173,12 +203,15 @@ impl SplitWeights {
         };
         let light_rules =
             [false, true].map(|hittable| SplitWeights::light_rule_of(&view_rule, hittable));
+        let prepared_merges = reuse.rule.prepares_light_sides()
+            && matches!(count, MergeCount::Uniform(_) | MergeCount::Ovcm { .. });
         SplitWeights {
             count,
             epsilon: reuse.rule.footprint_epsilon(),
             setup: reuse.setup(),
             view_rule,
             light_rules,
+            prepared_merges: prepared_merges && engine.use_vm,
         }
     }
 }
@@ -260,6 +293,32 @@ impl SplitWeights {
     }
 }
 
+impl SplitWeights {
+    /// [`Weights::merge`] from the photon's prepared light side: the view side walked, the
+    /// light side read (`crate::mis::photon_side`).
+    fn prepared_merge(&self, at: &ViewVertex, merge: &MergeSample<SplitPhoton>) -> f32 {
+        let view = at.view;
+        let Some(y) = view.last() else { return 0.0 };
+        let side = &merge.photon.side;
+        let store = &merge.chunks[merge.photon.vertex.chunk as usize].predecessors;
+        profile::time(Kind::Mis, || {
+            let light = side.light_terms(
+                store,
+                y.footprint,
+                merge.camera_fwd_w,
+                self.setup.merge_area,
+                self.count,
+            );
+            // As in `merge`: the photon's own density is its light-side one, and its light
+            // footprint crosses into the view vertex.
+            let mut view_side = self.view_side(view, side.own_a, merge.camera_rev_w);
+            view_side.other_footprint = side.footprint;
+            view_side.other_p0 = side.selection;
+            split_path::prepared_merge_weight(&view_side, light, &self.setup, self.count) as f32
+        })
+    }
+}
+
 thread_local! {
     /// The split evaluator's per-thread buffer for view sub-paths.
     static VIEW_BUFFER: RefCell<Vec<SubPathDensities>> = const { RefCell::new(Vec::new()) };
@@ -270,6 +329,33 @@ impl Weights for SplitWeights {
     type Kept = SplitWeights;
     type Scratch = ();
     const KEEPS_DENSITIES: bool = true;
+    type Photon = SplitPhoton;
+
+    fn photon(&self, chunk: &LightChunk, vertex: VertexRef) -> SplitPhoton {
+        let index = vertex.index as usize;
+        let side = chunk.photon_sides.get(index).copied().unwrap_or_default();
+        SplitPhoton { vertex, arrival: Arrival::of(&chunk.vertices[index]), side }
+    }
+
+    /// Each stored vertex's light side, prepared for the merges that will find it.
+    fn prepare_photons(&self, chunk: &mut LightChunk, info: &LightPathInfo) {
+        if !self.prepared_merges {
+            return;
+        }
+        let stored = info.start as usize..info.end as usize;
+        let LightChunk { vertices, densities, photon_sides, predecessors, path_steps, .. } = chunk;
+        let Some(last) = vertices[stored.clone()].last() else { return };
+        let source = info.densities as usize;
+        let path = &densities[source..=source + last.path_length as usize];
+        path_steps.prepare(path, &self.light_rule(info.hittable), info.selection);
+        for v in &vertices[stored] {
+            let b = v.path_length as usize;
+            // rev_a of the photon's predecessor per unit of the view vertex's density W.
+            let g = toward_source_area(1.0, &path[b], b == 1, info);
+            let side = PhotonSide::prepare(path, path_steps, b, g, info.selection, predecessors);
+            photon_sides.push(side);
+        }
+    }
 
     fn for_pass(engine: &Vcm, k: &IterationConstants) -> SplitWeights {
         SplitWeights::new(engine, k)
@@ -369,9 +455,12 @@ impl Weights for SplitWeights {
     }
 
     /// A merge of the last view vertex with `photon`, the last vertex of its light sub-path.
-    fn merge(&self, at: &ViewVertex, merge: &MergeSample, _: &mut ()) -> f32 {
+    fn merge(&self, at: &ViewVertex, merge: &MergeSample<SplitPhoton>, _: &mut ()) -> f32 {
+        if self.prepared_merges {
+            return self.prepared_merge(at, merge);
+        }
         let (camera_fwd_w, camera_rev_w) = (merge.camera_fwd_w, merge.camera_rev_w);
-        let LightEnd { path: light, info, .. } = photon_in(merge.chunks, merge.photon);
+        let LightEnd { path: light, info, .. } = photon_in(merge.chunks, merge.photon.vertex);
         let view = at.view;
         let (Some(y), Some(photon)) = (view.last(), light.last()) else { return 0.0 };
         // x_i is sampled by both sides: the photon's own density is its light-side one. The

@@ -5,6 +5,7 @@ use super::shadow_batch::ShadowBatch;
 use super::vertex::SubPath;
 use super::view_path::ViewVertex;
 use super::weights::{EmitterHit, EnvironmentHit, Link, MergeSample, NextEvent, Weights};
+use super::Photon;
 use super::{is_positive, RayCounts, VcmPass};
 use crate::embree::Ray;
 use crate::material::TransportMode;
@@ -191,8 +192,8 @@ impl<W: Weights> VcmPass<'_, W> {
         let ppm = self.engine.ppm;
         let mut sum = Rgb::ZERO;
         profile::time(Kind::PhotonQuery, || {
-            photons.for_each_within(at.surface.point, k.radius, |&photon| {
-                let v = self.vertex(photon);
+            photons.for_each_within(at.surface.point, k.radius, |photon| {
+                let v = photon.arrival(&self.chunks);
                 let length = v.path_length + state.path_length;
                 if length > max_depth
                     || self.engine.settings.path_length.is_some_and(|l| l != length)

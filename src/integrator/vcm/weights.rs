@@ -12,7 +12,7 @@ use super::light_path::LightChunk;
 use super::record::SubPathRecorder;
 use super::vertex::{LightEnd, LightPathInfo, SubPath};
 use super::view_path::ViewVertex;
-use super::{IterationConstants, Vcm, VertexRef};
+use super::{IterationConstants, Photon, Vcm, VertexRef};
 use crate::embree::Ray;
 use crate::light::{EnvironmentLight, Light, LightSample};
 use crate::mis::sub_path::SubPathDensities;
@@ -30,6 +30,15 @@ pub(super) trait Weights: Sized + Sync {
     type Scratch: Default;
     /// Whether [`Self::Recorder`] keeps the light vertices' densities.
     const KEEPS_DENSITIES: bool;
+    /// What the photon map holds of each light vertex.
+    type Photon: Photon;
+
+    /// The photon of light vertex `r` of `chunk`.
+    fn photon(&self, chunk: &LightChunk, r: VertexRef) -> Self::Photon;
+
+    /// Prepares what merges will read of the stored vertices of the sub-path `path`, just
+    /// traced into `chunk`.
+    fn prepare_photons(&self, _chunk: &mut LightChunk, _path: &LightPathInfo) {}
 
     /// The evaluator of an iteration of `engine` with constants `k`.
     fn for_pass(engine: &Vcm, k: &IterationConstants) -> Self;
@@ -63,7 +72,12 @@ pub(super) trait Weights: Sized + Sync {
     fn light_tracing(&self, link: &CameraLink, scratch: &mut Self::Scratch) -> f32;
 
     /// A merge of `at` with a photon [tech. rep. (37)-(39)].
-    fn merge(&self, at: &ViewVertex, merge: &MergeSample, scratch: &mut Self::Scratch) -> f32;
+    fn merge(
+        &self,
+        at: &ViewVertex,
+        merge: &MergeSample<Self::Photon>,
+        scratch: &mut Self::Scratch,
+    ) -> f32;
 }
 
 /// A view sub-path that ended on a surface light (t = 0): the light's selection probability
@@ -170,9 +184,9 @@ pub(super) struct CameraLink<'a> {
 
 /// A merge with the photon `photon` of the store `chunks`; `camera_fwd_w` is the view vertex's
 /// density of the photon's incoming direction, `camera_rev_w` of its own predecessor.
-pub(super) struct MergeSample<'a> {
+pub(super) struct MergeSample<'a, P> {
     pub(super) chunks: &'a [LightChunk],
-    pub(super) photon: VertexRef,
+    pub(super) photon: &'a P,
     pub(super) camera_fwd_w: f32,
     pub(super) camera_rev_w: f32,
 }
