@@ -315,9 +315,10 @@ mod tests {
             |e: &MemoryEstimate, name: &str| e.parts.iter().find(|(n, _)| *n == name).unwrap().1;
         // The record sizes docs/results.md §6 states.
         assert_eq!((size_of::<LightVertex>(), size_of::<SubPathDensities>()), (88, 60));
-        // One store of light vertices; the photon map holds references into it.
+        // One store of light vertices; the photon map holds references into it, each with
+        // what a merge reads of its vertex (28 bytes) and its partial sums (12).
         assert_eq!(part(&v, "light vertices"), 1_000_000 * 10 * size_of::<LightVertex>() as u64);
-        assert_eq!(part(&v, "photon map"), 1_000_000 * 10 * 33);
+        assert_eq!(part(&v, "photon map"), 1_000_000 * 10 * (2 * 48 + 17));
         // OVCM's split evaluator keeps each vertex's densities beside it; BPT builds no map.
         let ovcm = RenderSettings { algorithm: Algorithm::Ovcm, ..vcm.clone() };
         let densities = size_of::<LightVertex>() + size_of::<SubPathDensities>();

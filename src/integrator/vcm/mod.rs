@@ -5,9 +5,9 @@
 //!
 //! Per iteration: `nΦ` light sub-paths are traced in parallel chunks, which are the one store
 //! of their vertices (light tracing splatted by image band, the bands summed in parallel), a
-//! kd-tree of the photons is built (each a reference to its vertex; with the split evaluator
-//! also what a merge reads of it: its arrival and its light side, prepared when its sub-path
-//! was traced, `crate::mis::photon_side`), then one view sub-path per
+//! kd-tree of the photons is built (each a reference to its vertex with what a merge reads of
+//! it: its arrival, and its partial sums or, with the split evaluator, its light side prepared
+//! when its sub-path was traced, `crate::mis::photon_side`), then one view sub-path per
 //! pixel connects to the light source (next-event estimation), to the vertices of "its" light
 //! sub-path, and merges with the photons near each of its vertices.
 //!
@@ -46,7 +46,7 @@ use crate::timing::{self as profile, Kind};
 use general_path::FullPathWeights;
 use glam::Vec3;
 use light_path::{add_splats, LightChunk};
-use partial_sums::PartialSumWeights;
+use partial_sums::{PartialSumWeights, SumsPhoton};
 use rayon::iter::{
     IndexedParallelIterator, IntoParallelRefIterator, IntoParallelRefMutIterator, ParallelExtend,
     ParallelIterator,
@@ -92,8 +92,9 @@ impl Weighting {
     /// light side its merges read).
     pub fn photon_bytes(&self) -> usize {
         match self.evaluator {
+            Evaluator::PartialSums => std::mem::size_of::<SumsPhoton>(),
             Evaluator::Split => std::mem::size_of::<SplitPhoton>(),
-            _ => std::mem::size_of::<VertexRef>(),
+            Evaluator::FullPath => std::mem::size_of::<VertexRef>(),
         }
     }
 
@@ -173,6 +174,7 @@ struct Buffers {
     chunks: Vec<LightChunk>,
     /// The photon map's buffers, of the photon type the engine's evaluator uses.
     references: PhotonBuffers<VertexRef>,
+    sums_photons: PhotonBuffers<SumsPhoton>,
     split_photons: PhotonBuffers<SplitPhoton>,
     splats: Vec<Rgb>,
 }

@@ -2,7 +2,6 @@
 //! sub-path vertex (`crate::mis::vcm_sums`, [tech. rep. §4]): every merge counts nΦ, and each
 //! technique's weight reads only the two vertices it joins. Nothing is kept of the sub-paths.
 
-use super::pass_vertex;
 use super::record::{Densities, NoRecord};
 
 use super::light_path::LightChunk;
@@ -10,10 +9,10 @@ use super::view_path::ViewVertex;
 use super::weights::{
     CameraLink, EmitterHit, EnvironmentHit, Link, MergeSample, NextEvent, Weights,
 };
-use super::{IterationConstants, Vcm, VertexRef};
+use super::{Arrival, Buffers, IterationConstants, Photon, PhotonBuffers, Vcm, VertexRef};
 use crate::light::Light;
 use crate::mis::sub_path::SubPathDensities;
-use crate::mis::vcm_sums::{self, VcmWeights};
+use crate::mis::vcm_sums::{self, PartialSums, VcmWeights};
 use crate::timing::{self as profile, Kind};
 
 /// The partial-sum evaluator of one iteration.
@@ -21,15 +20,40 @@ pub(super) struct PartialSumWeights {
     mis: VcmWeights,
 }
 
+/// A photon of the partial-sum evaluator: the light vertex, what every merge reads of it,
+/// and its partial sums, which are all its merges' weights read. Kept in the tree's order, a
+/// merge disc's photons are read one after another and their light vertices not at all.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SumsPhoton {
+    vertex: VertexRef,
+    arrival: Arrival,
+    sums: PartialSums,
+}
+
+impl Photon for SumsPhoton {
+    fn vertex(&self) -> VertexRef {
+        self.vertex
+    }
+
+    fn arrival(&self, _: &[LightChunk]) -> Arrival {
+        self.arrival
+    }
+
+    fn buffers(buffers: &mut Buffers) -> &mut PhotonBuffers<Self> {
+        &mut buffers.sums_photons
+    }
+}
+
 impl Weights for PartialSumWeights {
     type Recorder = NoRecord;
     type Kept = Densities;
     type Scratch = ();
     const KEEPS_DENSITIES: bool = false;
-    type Photon = VertexRef;
+    type Photon = SumsPhoton;
 
-    fn photon(&self, _: &LightChunk, r: VertexRef) -> VertexRef {
-        r
+    fn photon(&self, chunk: &LightChunk, vertex: VertexRef) -> SumsPhoton {
+        let v = &chunk.vertices[vertex.index as usize];
+        SumsPhoton { vertex, arrival: Arrival::of(v), sums: v.sums }
     }
 
     fn for_pass(_: &Vcm, k: &IterationConstants) -> PartialSumWeights {
@@ -114,12 +138,12 @@ impl Weights for PartialSumWeights {
         })
     }
 
-    fn merge(&self, at: &ViewVertex, merge: &MergeSample<VertexRef>, _: &mut ()) -> f32 {
+    fn merge(&self, at: &ViewVertex, merge: &MergeSample<SumsPhoton>, _: &mut ()) -> f32 {
         profile::time(Kind::Mis, || {
             vcm_sums::merge_weight(
                 &self.mis,
                 &at.state.sums,
-                &pass_vertex(merge.chunks, *merge.photon).sums,
+                &merge.photon.sums,
                 merge.camera_fwd_w,
                 merge.camera_rev_w,
             )

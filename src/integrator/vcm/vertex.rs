@@ -65,8 +65,8 @@ impl Positioned for LightVertex {
 }
 
 /// Where a light vertex is in the iteration's store: its chunk and its index there. The
-/// partial-sum and general evaluators' photon maps hold these (8 bytes a photon), not copies of
-/// the vertices; the split evaluator's photons carry one beside what its merges read.
+/// general evaluator's photon map holds these (8 bytes a photon), not copies of the vertices;
+/// the other evaluators' photons carry one beside what their merges read.
 #[derive(Debug, Clone, Copy)]
 pub struct VertexRef {
     pub(super) chunk: u32,
