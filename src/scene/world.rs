@@ -56,8 +56,17 @@ pub struct SurfaceHit {
 
 /// How far ray ends are pushed off a surface at `point` to avoid hitting it again: relative to
 /// the magnitude of the coordinates, since float error grows with them.
+///
+/// The largest magnitude is taken with plain comparisons rather than `f32::max` (which
+/// `Vec3::max_element` uses): `f32::max` returns the other operand for a NaN, a test and a blend
+/// per comparison on every ray end. The two agree bit for bit on the non-negative, non-NaN
+/// magnitudes of a real point; a point with a NaN coordinate gives a ray that
+/// [`Ray::is_traceable`] refuses whatever its offset.
 fn offset_scale(point: Vec3) -> f32 {
-    1e-4 * (1.0 + point.abs().max_element())
+    let a = point.abs();
+    let m = if a.x > a.y { a.x } else { a.y };
+    let m = if m > a.z { m } else { a.z };
+    1e-4 * (1.0 + m)
 }
 
 impl SurfaceHit {
