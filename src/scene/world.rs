@@ -11,7 +11,7 @@ use crate::light::{
 use crate::material::Material;
 use crate::spectrum::Rgb;
 use crate::timing::{self, Kind};
-use glam::{Mat3, Mat4, Vec3, Vec4};
+use glam::{Mat3, Mat4, Vec3, Vec3A, Vec4};
 use std::sync::Arc;
 
 /// What an Embree geometry id stands for.
@@ -57,28 +57,30 @@ pub struct SurfaceHit {
 /// How far ray ends are pushed off a surface at `point` to avoid hitting it again: relative to
 /// the magnitude of the coordinates, since float error grows with them.
 ///
-/// The largest magnitude is taken with plain comparisons rather than `f32::max` (which
-/// `Vec3::max_element` uses): `f32::max` returns the other operand for a NaN, a test and a blend
-/// per comparison on every ray end. The two agree bit for bit on the non-negative, non-NaN
-/// magnitudes of a real point; a point with a NaN coordinate gives a ray that
-/// [`Ray::is_traceable`] refuses whatever its offset.
-fn offset_scale(point: Vec3) -> f32 {
-    let a = point.abs();
-    let m = if a.x > a.y { a.x } else { a.y };
-    let m = if m > a.z { m } else { a.z };
-    1e-4 * (1.0 + m)
+/// `Vec3A::max_element` takes the largest magnitude with SSE `max`, one instruction where
+/// `Vec3::max_element`'s `f32::max` adds a NaN test and a blend per comparison. The two agree
+/// bit for bit on the non-negative, non-NaN magnitudes of a real point; a point with a NaN
+/// coordinate gives a ray that [`Ray::is_traceable`] refuses whatever its offset.
+#[inline]
+fn offset_scale(point: Vec3A) -> f32 {
+    1e-4 * (1.0 + point.abs().max_element())
+}
+
+/// `point` pushed [`offset_scale`] along `normal`, to the side `towards` points to.
+///
+/// The ray ends are computed in `Vec3A`, one SIMD operation per vector operation where `Vec3`
+/// needs two (a pair and a single): the operations are the same IEEE ones lane by lane and
+/// glam's `Vec3A::dot` adds `(x + y) + z` as `Vec3::dot` does, so the bits are those of the
+/// `Vec3` arithmetic.
+#[inline]
+fn offset_towards(point: Vec3A, normal: Vec3A, towards: Vec3A) -> Vec3A {
+    let scale = offset_scale(point);
+    point + normal * if normal.dot(towards) >= 0.0 { scale } else { -scale }
 }
 
 impl SurfaceHit {
-    /// How far ray origins are pushed off the surface to avoid hitting it again: relative to
-    /// the magnitude of the coordinates, since float error grows with them.
-    fn offset_scale(&self) -> f32 {
-        offset_scale(self.point)
-    }
-
     fn offset_origin(&self, direction: Vec3) -> Vec3 {
-        let side = if self.geometric_normal.dot(direction) >= 0.0 { 1.0 } else { -1.0 };
-        self.point + self.geometric_normal * (side * self.offset_scale())
+        offset_towards(self.point.into(), self.geometric_normal.into(), direction.into()).into()
     }
 
     /// A ray leaving the surface in unit direction `direction`.
@@ -96,20 +98,19 @@ impl SurfaceHit {
     /// face each other its end can fall behind the target's surface: the target then occludes
     /// itself, and connections between facing surfaces at grazing angles are lost.
     pub fn shadow_ray_to(&self, target: Vec3, target_normal: Option<Vec3>) -> Ray {
-        let origin = self.offset_origin(target - self.point);
+        let point = Vec3A::from(self.point);
+        let target = Vec3A::from(target);
+        let origin = offset_towards(point, self.geometric_normal.into(), target - point);
         let end = match target_normal {
-            Some(n) => {
-                let side = if n.dot(origin - target) >= 0.0 { 1.0 } else { -1.0 };
-                target + n * (side * offset_scale(target))
-            }
+            Some(n) => offset_towards(target, n.into(), origin - target),
             None => target,
         };
         let to_end = end - origin;
         let length = to_end.length();
         if length > 0.0 {
-            Ray::segment(origin, to_end / length, length * (1.0 - 1e-4))
+            Ray::segment(origin.into(), (to_end / length).into(), length * (1.0 - 1e-4))
         } else {
-            Ray::segment(origin, Vec3::Z, 0.0) // the ends coincide (or are not finite)
+            Ray::segment(origin.into(), Vec3::Z, 0.0) // the ends coincide (or are not finite)
         }
     }
 
