@@ -78,6 +78,21 @@ fn offset_towards(point: Vec3A, normal: Vec3A, towards: Vec3A) -> Vec3A {
     point + normal * if normal.dot(towards) >= 0.0 { scale } else { -scale }
 }
 
+/// `v` scaled to unit length, or `fallback` when the reciprocal length is not finite and
+/// positive: `Vec3::normalize_or`, bit for bit, with its test written so that it stays two
+/// float comparisons. LLVM turns glam's `is_finite() && > 0` into integer tests of the bits
+/// (about ten instructions more, two or three times per hit); `r - r == 0` is the same
+/// finiteness test (NaN for ±∞ and NaN) in a form it leaves alone.
+#[inline]
+fn unit_or(v: Vec3, fallback: Vec3) -> Vec3 {
+    let r = 1.0 / v.length();
+    if (r - r == 0.0) & (r > 0.0) {
+        v * r
+    } else {
+        fallback
+    }
+}
+
 impl SurfaceHit {
     fn offset_origin(&self, direction: Vec3) -> Vec3 {
         offset_towards(self.point.into(), self.geometric_normal.into(), direction.into()).into()
@@ -156,12 +171,11 @@ pub struct Scene {
 /// vertex normals if the mesh has them, turned to the geometric normal's side.
 #[inline]
 fn mesh_normals(mesh: &Mesh, hit: &Hit, to_world: impl Fn(Vec3) -> Vec3) -> (Vec3, Vec3) {
-    let geometric = to_world(hit.normal).normalize_or(Vec3::Z);
+    let geometric = unit_or(to_world(hit.normal), Vec3::Z);
     let shading = match &mesh.normals {
         Some(normals) => {
             let [a, b, c] = mesh.triangles[hit.primitive_id as usize].map(|i| normals[i as usize]);
-            let n =
-                to_world(a * (1.0 - hit.u - hit.v) + b * hit.u + c * hit.v).normalize_or(geometric);
+            let n = unit_or(to_world(a * (1.0 - hit.u - hit.v) + b * hit.u + c * hit.v), geometric);
             if n.dot(geometric) < 0.0 {
                 -n
             } else {
@@ -359,7 +373,7 @@ impl Scene {
             Some(Geometry::Spheres) if (hit.primitive_id as usize) < prototype.spheres.len() => {
                 let sphere = &prototype.spheres[hit.primitive_id as usize];
                 let local = placed.object_from_world.transform_point3(point);
-                let n = (nm * (local - sphere.center)).normalize_or(Vec3::Z);
+                let n = unit_or(nm * (local - sphere.center), Vec3::Z);
                 SurfaceHit {
                     point,
                     geometric_normal: n,
@@ -386,7 +400,7 @@ impl Scene {
     /// geometry whose material is missing.
     #[cold]
     fn unexpected_hit(&self, point: Vec3, hit: &Hit) -> SurfaceHit {
-        let n = hit.normal.normalize_or(Vec3::Z);
+        let n = unit_or(hit.normal, Vec3::Z);
         SurfaceHit {
             point,
             geometric_normal: n,
@@ -455,7 +469,7 @@ impl Scene {
             Geometry::Instance(_) => self.unexpected_hit(point, hit),
             Geometry::Spheres => {
                 let sphere = &self.spheres[hit.primitive_id as usize];
-                let n = ((point - sphere.center) / sphere.radius).normalize_or(Vec3::Z);
+                let n = unit_or((point - sphere.center) / sphere.radius, Vec3::Z);
                 SurfaceHit {
                     point,
                     geometric_normal: n,
@@ -609,4 +623,116 @@ fn build_instances(
         });
     }
     Ok((prototypes, placed, triangles))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Vectors over many magnitudes, signs and the edge cases (zeros of both signs,
+    /// subnormals, lengths whose square under- or overflows, infinities, NaN).
+    fn vectors() -> Vec<Vec3> {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let special =
+            [0.0, -0.0, 1e-45, -1e-40, 1e-20, 1.0, -3.5, 1e19, -1e30, f32::INFINITY, f32::NAN];
+        let mut out = Vec::new();
+        for _ in 0..20_000 {
+            let mut c = [0.0f32; 3];
+            for x in &mut c {
+                let r = next();
+                *x = if r % 8 == 0 {
+                    special[(r >> 8) as usize % special.len()]
+                } else {
+                    // Sign, mantissa and an exponent over about 1e-30 .. 1e30.
+                    let mantissa = (r >> 8) as u32 & 0x7f_ffff;
+                    let exponent = 27 + (r >> 40) as u32 % 200;
+                    f32::from_bits(((r >> 63) as u32) << 31 | exponent << 23 | mantissa)
+                };
+            }
+            out.push(Vec3::from(c));
+        }
+        out
+    }
+
+    fn bits(v: Vec3) -> [u32; 3] {
+        v.to_array().map(f32::to_bits)
+    }
+
+    #[test]
+    fn unit_or_is_normalize_or_bit_for_bit() {
+        let vs = vectors();
+        let mut fallbacks = 0;
+        for v in &vs {
+            let fallback = Vec3::new(0.25, -0.5, 2.0);
+            assert_eq!(bits(unit_or(*v, fallback)), bits(v.normalize_or(fallback)), "{v}");
+            fallbacks += (unit_or(*v, fallback) == fallback) as u32;
+        }
+        // The edge cases were reached: some vectors fall back, most do not.
+        assert!(fallbacks > 100 && fallbacks < vs.len() as u32 / 2, "{fallbacks} fallbacks");
+    }
+
+    /// A ray end pushed off its surface as it was computed before `Vec3A` and SSE `max`
+    /// (commit 48bce4c).
+    fn reference_push(p: Vec3, n: Vec3, towards: Vec3) -> Vec3 {
+        let side = if n.dot(towards) >= 0.0 { 1.0 } else { -1.0 };
+        p + n * (side * (1e-4 * (1.0 + p.abs().max_element())))
+    }
+
+    /// `SurfaceHit::shadow_ray_to` as it was computed before (commit 48bce4c).
+    fn reference_shadow_ray(hit: &SurfaceHit, target: Vec3, target_normal: Option<Vec3>) -> Ray {
+        let origin = reference_push(hit.point, hit.geometric_normal, target - hit.point);
+        let end = match target_normal {
+            Some(n) => reference_push(target, n, origin - target),
+            None => target,
+        };
+        let to_end = end - origin;
+        let length = to_end.length();
+        if length > 0.0 {
+            Ray::segment(origin, to_end / length, length * (1.0 - 1e-4))
+        } else {
+            Ray::segment(origin, Vec3::Z, 0.0)
+        }
+    }
+
+    /// The bits, every NaN as one (which NaN an operation on two returns depends on the
+    /// order of its operands, which LLVM may swap for additions and products).
+    fn ray_bits(r: &Ray) -> [u32; 8] {
+        let b = |x: f32| if x.is_nan() { f32::NAN.to_bits() } else { x.to_bits() };
+        let [ox, oy, oz] = r.origin.to_array();
+        let [dx, dy, dz] = r.direction.to_array();
+        [ox, oy, oz, dx, dy, dz, r.t_near, r.t_far].map(b)
+    }
+
+    #[test]
+    fn ray_ends_are_the_vec3_arithmetic_bit_for_bit() {
+        let vs: Vec<Vec3> = vectors().into_iter().filter(|v| !v.is_nan()).collect();
+        let unit = |v: Vec3| v.normalize_or(Vec3::Y);
+        let mut checked = 0;
+        for w in vs.chunks_exact(4) {
+            let hit = SurfaceHit {
+                point: w[0],
+                geometric_normal: unit(w[1]),
+                shading_normal: unit(w[1]),
+                material: 0,
+                light: None,
+                distance: 1.0,
+            };
+            for target_normal in [Some(unit(w[3])), None] {
+                let new = hit.shadow_ray_to(w[2], target_normal);
+                let old = reference_shadow_ray(&hit, w[2], target_normal);
+                assert_eq!(ray_bits(&new), ray_bits(&old), "{hit:?} -> {} {target_normal:?}", w[2]);
+            }
+            let spawned = hit.spawn(w[2]);
+            let old = Ray::new(reference_push(hit.point, hit.geometric_normal, w[2]), w[2]);
+            assert_eq!(ray_bits(&spawned), ray_bits(&old), "{hit:?} along {}", w[2]);
+            checked += 1;
+        }
+        assert!(checked > 4000);
+    }
 }
