@@ -84,6 +84,7 @@ fn offset_towards(point: Vec3A, normal: Vec3A, towards: Vec3A) -> Vec3A {
 /// (about ten instructions more, two or three times per hit); `r - r == 0` is the same
 /// finiteness test (NaN for ±∞ and NaN) in a form it leaves alone.
 #[inline]
+#[allow(clippy::eq_op)] // `r - r` on purpose: zero exactly when `r` is finite
 fn unit_or(v: Vec3, fallback: Vec3) -> Vec3 {
     let r = 1.0 / v.length();
     if (r - r == 0.0) & (r > 0.0) {
