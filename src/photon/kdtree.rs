@@ -231,10 +231,14 @@ fn build_range(keys: &mut [Node], axes: &mut [u8]) {
     }
     let axis = widest_axis(keys);
     let mid = n / 2;
+    // The coordinates are finite (non-finite items were dropped), so `<` is a total order (up
+    // to −0 = +0, which the split invariant does not distinguish either), and it is one
+    // comparison instruction where `total_cmp` is several.
+    let by = |axis: usize| move |a: &Node, b: &Node| cmp_finite(a.p[axis], b.p[axis]);
     match axis {
-        0 => keys.select_nth_unstable_by(mid, |a, b| a.p[0].total_cmp(&b.p[0])),
-        1 => keys.select_nth_unstable_by(mid, |a, b| a.p[1].total_cmp(&b.p[1])),
-        _ => keys.select_nth_unstable_by(mid, |a, b| a.p[2].total_cmp(&b.p[2])),
+        0 => keys.select_nth_unstable_by(mid, by(0)),
+        1 => keys.select_nth_unstable_by(mid, by(1)),
+        _ => keys.select_nth_unstable_by(mid, by(2)),
     };
     axes[mid] = axis as u8;
     let (left, rest) = keys.split_at_mut(mid);
@@ -247,6 +251,12 @@ fn build_range(keys: &mut [Node], axes: &mut [u8]) {
         build_range(left, axes_left);
         build_range(right, axes_right);
     }
+}
+
+/// The order of two finite coordinates.
+#[inline(always)]
+fn cmp_finite(a: f32, b: f32) -> std::cmp::Ordering {
+    a.partial_cmp(&b).unwrap_or(std::cmp::Ordering::Equal)
 }
 
 /// The axis along which the keys' bounding box is largest (ties: the lowest axis).
