@@ -2,39 +2,38 @@
 //!
 //! # Layout
 //!
-//! The tree is *implicit*: no nodes, no child pointers, no per-node ranges are stored. It is
-//! the in-order (sorted-array) layout of a median-split tree:
+//! The tree is *implicit* in its shape: a complete binary tree of depth `D`, the smallest with
+//! `len / 2^D ≤` [`LEAF_SIZE`], whose `2^D` leaves split the storage evenly. Leaf `j` holds the
+//! items at storage positions `⌊j·len / 2^D⌋ .. ⌊(j + 1)·len / 2^D⌋` (between `LEAF_SIZE / 2`
+//! and `LEAF_SIZE` of them), so the subtree over leaves `a .. a + 2^h` is a contiguous range of
+//! storage computed, like every leaf's, from `a` and `h` alone: no child pointers and no
+//! per-node ranges are stored. Internal nodes hold no items, only a split plane:
 //!
-//! * the node covering the index range `lo..hi` of the storage is the item at
-//!   `mid = lo + (hi − lo) / 2`; its left subtree is `lo..mid` and its right subtree
-//!   `mid + 1..hi`, the root covering `0..len`;
-//! * every item in `lo..mid` has coordinate `≤` the node's along the node's split axis, every
-//!   item in `mid + 1..hi` has coordinate `≥` it;
-//! * a range of at most [`LEAF_SIZE`] items is a leaf bucket, scanned linearly.
+//! * `splits: Vec<Split>` — per internal node its split coordinate and axis (0 = x, 1 = y,
+//!   2 = z), 8 bytes, in in-order (the node over leaves `a .. a + 2^h` is entry
+//!   `a + 2^(h−1) − 1`), so that every subtree's splits are contiguous too; every item of the
+//!   left subtree has coordinate `≤` the split along its axis, every item of the right `≥` it;
+//! * `nodes: Vec<Node>` — per item, in storage order, its position (16 aligned bytes): what a
+//!   leaf scan reads, so a query reads the payload only of the items it returns;
+//! * `items: Vec<T>` — the caller's items, in storage order.
 //!
-//! Two parallel arrays, indexed by storage position, hold the tree:
-//!
-//! * `items: Vec<T>` — the caller's items, in tree order;
-//! * `nodes: Vec<Node>` — per item its position and, at internal nodes, the split axis
-//!   (0 = x, 1 = y, 2 = z), packed in 16 aligned bytes: everything a traversal reads, so a
-//!   query touches one 16-byte record per visited item (four per cache line) instead of a
-//!   whole photon, and reads the payload only of the items it returns.
-//!
-//! That is 16 bytes per item on top of the items, with no per-node allocation (plus 1 byte
-//! per item of build scratch kept for the next rebuild). Every subtree is a contiguous range,
-//! so the bottom levels of a query — most of its work — scan consecutive memory, and items
-//! close in space are close in storage. The items need not hold their position: with
-//! [`KdTree::build_with`] they can be small references into the caller's own store (the
-//! renderer's photons are 8-byte references to its light vertices).
+//! That is 16 bytes per item plus 8 per `LEAF_SIZE / 2`…`LEAF_SIZE` items on top of the items,
+//! with no per-node allocation. A query's descent reads only the small split array (8 KB for
+//! 16 k photons, cache-resident) and one comparison per level, instead of a whole item and
+//! its distance test at every level as in a tree that stores an item per node; its leaf scans
+//! read consecutive memory, and items close in space are close in storage. The items need not
+//! hold their position: with [`KdTree::build_with`] they can be small references into the
+//! caller's own store (the renderer's photons are references to its light vertices).
 //!
 //! # Build
 //!
 //! Median splits with `select_nth_unstable_by` along the axis of largest extent of the range's
-//! items, O(n log n) overall, on the 16-byte nodes themselves (position, and the index of the
-//! item in the build input until the split axis replaces it), rather than on the items; the
-//! two halves of every range of at least [`PARALLEL_MIN`] nodes are built with `rayon::join`.
-//! The items are then cloned into tree order in one parallel O(n) gather. The build is
-//! deterministic: the layout does not depend on the number of threads.
+//! items, at the position where the range's two halves of leaves meet, O(n log n) overall, on
+//! the 16-byte nodes themselves (position, and the index of the item in the build input),
+//! rather than on the items; the two halves of every range of at least [`PARALLEL_MIN`] nodes
+//! are built with `rayon::join`. The items are then cloned into storage order in one parallel
+//! O(n) gather. The build is deterministic: the layout does not depend on the number of
+//! threads.
 //!
 //! Items with a non-finite position are dropped at build (see the module
 //! [contract](super#the-query-contract-both-structures)).
@@ -44,19 +43,19 @@ use super::{query_radius_sq, within_radius_a, Positioned};
 use glam::{Vec3, Vec3A};
 use rayon::prelude::*;
 
-/// Ranges of at most this many items are leaves, scanned without further splits.
+/// Leaves hold at most this many items (and at least half as many, unless the tree has a
+/// single leaf).
 pub const LEAF_SIZE: usize = 16;
 
 /// Ranges of at least this many keys build their two halves in parallel.
 pub const PARALLEL_MIN: usize = 1 << 12;
 
-/// Depth bound of the traversal stack: every level halves the range, so a tree over `n` items
-/// is at most ⌈log2 n⌉ ≤ 64 levels deep and a traversal holds at most one pending range per
-/// level.
-const STACK_DEPTH: usize = usize::BITS as usize;
+/// Depth bound of the traversal stack: a tree over at most `u32::MAX` items has at most 32
+/// levels and a traversal holds at most one pending subtree per level.
+const STACK_DEPTH: usize = 32;
 
-/// A stored position and, at an internal node, its split axis: what a traversal reads. While
-/// the tree is built, `tag` holds the index of the node's item in the build input instead.
+/// A stored position. While the tree is built, `tag` holds the index of the node's item in the
+/// build input (then it is left as it is: no query reads it).
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 struct Node {
@@ -64,18 +63,26 @@ struct Node {
     tag: u32,
 }
 
+/// An internal node: its split plane.
+#[derive(Clone, Copy, Debug, Default)]
+struct Split {
+    value: f32,
+    axis: u32,
+}
+
 /// An implicit median-split kd-tree over `T` (see the [module docs](self) for the layout).
 #[derive(Clone, Debug)]
 pub struct KdTree<T> {
     items: Vec<T>,
     nodes: Vec<Node>,
-    /// Build scratch (the split axes) kept so that rebuilding does not allocate.
-    axes: Vec<u8>,
+    splits: Vec<Split>,
+    /// `D`: the tree has `2^D` leaves.
+    depth: u32,
 }
 
 impl<T> Default for KdTree<T> {
     fn default() -> Self {
-        KdTree { items: Vec::new(), nodes: Vec::new(), axes: Vec::new() }
+        KdTree { items: Vec::new(), nodes: Vec::new(), splits: Vec::new(), depth: 0 }
     }
 }
 
@@ -130,19 +137,34 @@ impl<T: Clone + Send + Sync> KdTree<T> {
             self.nodes.retain(finite);
         }
 
-        self.axes.clear();
-        self.axes.resize(self.nodes.len(), 0);
-        build_range(&mut self.nodes, &mut self.axes);
+        let len = self.nodes.len();
+        self.depth = depth_for(len);
+        self.splits.clear();
+        self.splits.resize((1 << self.depth) - 1, Split::default());
+        build_range(&mut self.nodes, &mut self.splits, len, 0, self.depth, self.depth);
 
         gather_into(items, &self.nodes, |k| k.tag as usize, &mut self.items);
         items.clear();
-        let axes = &self.axes;
-        if self.nodes.len() >= PARALLEL_MIN {
-            self.nodes.par_iter_mut().zip(axes).for_each(|(node, &a)| node.tag = u32::from(a));
-        } else {
-            self.nodes.iter_mut().zip(axes).for_each(|(node, &a)| node.tag = u32::from(a));
-        }
     }
+}
+
+/// `D` for `len` items: the smallest depth whose `2^D` leaves hold at most [`LEAF_SIZE`] each.
+fn depth_for(len: usize) -> u32 {
+    let mut depth = 0;
+    while len >> depth > LEAF_SIZE {
+        depth += 1;
+    }
+    // ⌊len / 2^D⌋ ≤ LEAF_SIZE is not quite enough: the largest leaf holds ⌈len / 2^D⌉.
+    if len.div_ceil(1 << depth) > LEAF_SIZE {
+        depth += 1;
+    }
+    depth
+}
+
+/// Storage position where leaf `leaf` of a tree of `2^depth` leaves over `len` items starts.
+#[inline(always)]
+fn leaf_start(leaf: usize, len: usize, depth: u32) -> usize {
+    ((leaf as u64 * len as u64) >> depth) as usize
 }
 
 /// Whether `pred` holds for every key (in parallel for large inputs).
@@ -176,40 +198,38 @@ impl<T> KdTree<T> {
         let Some(r2) = query_radius_sq(center, radius) else { return };
         let c = Vec3A::from(center);
         let c_axes = center.to_array();
-        let mut stack = [(0usize, 0usize); STACK_DEPTH];
-        let mut depth = 0;
-        let (mut lo, mut hi) = (0, self.nodes.len());
+        let (len, depth) = (self.nodes.len(), self.depth);
+        // A subtree: its first leaf `a` and its height `h` (it spans leaves a .. a + 2^h).
+        let mut stack = [(0usize, 0u32); STACK_DEPTH];
+        let mut pending = 0;
+        let (mut a, mut h) = (0usize, depth);
         loop {
-            if hi - lo <= LEAF_SIZE {
+            if h == 0 {
+                let (lo, hi) = (leaf_start(a, len, depth), leaf_start(a + 1, len, depth));
                 for (node, item) in self.nodes[lo..hi].iter().zip(&self.items[lo..hi]) {
                     if within_radius_a(Vec3A::from_array(node.p), c, r2) {
                         f(item);
                     }
                 }
-                if depth == 0 {
+                if pending == 0 {
                     return;
                 }
-                depth -= 1;
-                (lo, hi) = stack[depth];
+                pending -= 1;
+                (a, h) = stack[pending];
                 continue;
             }
-            let mid = lo + (hi - lo) / 2;
-            let node = self.nodes[mid];
-            let p = Vec3A::from_array(node.p);
-            if within_radius_a(p, c, r2) {
-                f(&self.items[mid]);
-            }
-            let axis = (node.tag as usize).min(2);
+            h -= 1;
+            let right = a + (1 << h);
+            let split = self.splits[right - 1];
             // Signed distance from the split plane; the far side's items are at least |d| away
             // along this axis, hence (squared, in f32, monotonically) at least d² away in all.
-            let d = c_axes[axis] - node.p[axis];
-            let (near, far) =
-                if d <= 0.0 { ((lo, mid), (mid + 1, hi)) } else { ((mid + 1, hi), (lo, mid)) };
+            let d = c_axes[(split.axis as usize).min(2)] - split.value;
+            let (near, far) = if d <= 0.0 { (a, right) } else { (right, a) };
             if d * d <= r2 {
-                stack[depth] = far;
-                depth += 1;
+                stack[pending] = (far, h);
+                pending += 1;
             }
-            (lo, hi) = near;
+            a = near;
         }
     }
 
@@ -221,16 +241,24 @@ impl<T> KdTree<T> {
     }
 }
 
-/// Splits `keys` at its median along its widest axis, records the axis, and recurses into the
-/// halves (in parallel for large ranges). `axes` is the slice of the axis array at the same
-/// positions.
-fn build_range(keys: &mut [Node], axes: &mut [u8]) {
-    let n = keys.len();
-    if n <= LEAF_SIZE {
+/// Builds the subtree over leaves `first .. first + 2^height` of a tree of `2^depth` leaves over
+/// `len` items: `keys` are its items' nodes, `splits` the in-order slice of its internal nodes.
+/// Splits `keys` at the start of its right half of leaves, by the median along the keys'
+/// widest axis, and recurses into the halves (in parallel for large ranges).
+fn build_range(
+    keys: &mut [Node],
+    splits: &mut [Split],
+    len: usize,
+    first: usize,
+    height: u32,
+    depth: u32,
+) {
+    if height == 0 {
         return;
     }
     let axis = widest_axis(keys);
-    let mid = n / 2;
+    let right = first + (1 << (height - 1));
+    let mid = leaf_start(right, len, depth) - leaf_start(first, len, depth);
     // The coordinates are finite (non-finite items were dropped), so `<` is a total order (up
     // to −0 = +0, which the split invariant does not distinguish either), and it is one
     // comparison instruction where `total_cmp` is several.
@@ -240,16 +268,20 @@ fn build_range(keys: &mut [Node], axes: &mut [u8]) {
         1 => keys.select_nth_unstable_by(mid, by(1)),
         _ => keys.select_nth_unstable_by(mid, by(2)),
     };
-    axes[mid] = axis as u8;
-    let (left, rest) = keys.split_at_mut(mid);
-    let right = &mut rest[1..];
-    let (axes_left, axes_rest) = axes.split_at_mut(mid);
-    let axes_right = &mut axes_rest[1..];
-    if n >= PARALLEL_MIN {
-        rayon::join(|| build_range(left, axes_left), || build_range(right, axes_right));
+    // Every key before `mid` is ≤ it along `axis`, every key from it on ≥.
+    let (splits_left, rest) = splits.split_at_mut(right - first - 1);
+    let (this, splits_right) = rest.split_first_mut().expect("an internal node has a split");
+    *this = Split { value: keys[mid].p[axis], axis: axis as u32 };
+    let (left, right_keys) = keys.split_at_mut(mid);
+    let h = height - 1;
+    if left.len() + right_keys.len() >= PARALLEL_MIN {
+        rayon::join(
+            || build_range(left, splits_left, len, first, h, depth),
+            || build_range(right_keys, splits_right, len, right, h, depth),
+        );
     } else {
-        build_range(left, axes_left);
-        build_range(right, axes_right);
+        build_range(left, splits_left, len, first, h, depth);
+        build_range(right_keys, splits_right, len, right, h, depth);
     }
 }
 
@@ -419,6 +451,51 @@ mod tests {
         let by_value = KdTree::build(store.clone());
         let ids: Vec<u32> = tree.items().iter().map(|&i| store[i as usize].id).collect();
         assert_eq!(ids, by_value.items().iter().map(|it| it.id).collect::<Vec<_>>());
+    }
+
+    /// Checks the layout's invariants: leaf sizes, and every item of a subtree on its side of
+    /// every split above it.
+    fn check_layout(tree: &KdTree<Item>) {
+        let (len, depth) = (tree.nodes.len(), tree.depth);
+        assert_eq!(tree.splits.len(), (1 << depth) - 1);
+        for leaf in 0..1usize << depth {
+            let size = leaf_start(leaf + 1, len, depth) - leaf_start(leaf, len, depth);
+            assert!(size <= LEAF_SIZE, "leaf of {size} items");
+            assert!(depth == 0 || size >= LEAF_SIZE / 2, "leaf of {size} items, depth {depth}");
+        }
+        for h in 1..=depth {
+            for first in (0..1usize << depth).step_by(1 << h) {
+                let right = first + (1 << (h - 1));
+                let Split { value, axis } = tree.splits[right - 1];
+                let at = |leaf| leaf_start(leaf, len, depth);
+                let coordinate = |k: &Node| k.p[axis as usize];
+                let left = &tree.nodes[at(first)..at(right)];
+                let right = &tree.nodes[at(right)..at(first + (1 << h))];
+                assert!(!left.is_empty() && !right.is_empty());
+                assert!(left.iter().all(|k| coordinate(k) <= value));
+                assert!(right.iter().all(|k| coordinate(k) >= value));
+                assert!(right.iter().any(|k| coordinate(k) == value), "the split is a median");
+            }
+        }
+        assert!(tree.nodes.iter().zip(&tree.items).all(|(k, it)| Vec3::from_array(k.p) == it.p));
+    }
+
+    #[test]
+    fn layout_invariants_hold_at_leaf_size_boundaries() {
+        let mut sizes = vec![0, 1, LEAF_SIZE, LEAF_SIZE + 1, 2 * LEAF_SIZE, 2 * LEAF_SIZE + 1];
+        sizes.extend([LEAF_SIZE << 10, (LEAF_SIZE << 10) + 1, (LEAF_SIZE + 1) << 10, 70_001]);
+        for (k, &n) in sizes.iter().enumerate() {
+            let seed = 71 + k as u64;
+            let uniform = uniform_items(n, seed);
+            let mut sets = clustered_sets(n, seed);
+            sets.push(with_non_finite(uniform.clone(), seed));
+            sets.push(uniform);
+            for items in sets {
+                let tree = KdTree::build(items.clone());
+                check_layout(&tree);
+                check_tree_against(&tree, &finite_items(&items), &queries_for(&items, seed));
+            }
+        }
     }
 
     #[test]
