@@ -10,8 +10,9 @@
 //! per-node ranges are stored. Internal nodes hold no items, only a split plane:
 //!
 //! * `splits: Vec<Split>` — per internal node its split coordinate and axis (0 = x, 1 = y,
-//!   2 = z), 8 bytes, in in-order (the node over leaves `a .. a + 2^h` is entry
-//!   `a + 2^(h−1) − 1`), so that every subtree's splits are contiguous too; every item of the
+//!   2 = z), 8 bytes, in heap order (the root is entry 1, the children of entry `i` are `2i`
+//!   and `2i + 1`, and entry `i ≥ 2^D` would be leaf `i − 2^D`), so that a descent step is
+//!   `i ← 2i + (centre right of the plane)` and the far child is `i ^ 1`; every item of the
 //!   left subtree has coordinate `≤` the split along its axis, every item of the right `≥` it;
 //! * `nodes: Vec<Node>` — per item, in storage order, its position (16 aligned bytes): what a
 //!   leaf scan reads, so a query reads the payload only of the items it returns;
@@ -75,14 +76,24 @@ struct Split {
 pub struct KdTree<T> {
     items: Vec<T>,
     nodes: Vec<Node>,
+    /// Heap order, entry 0 unused.
     splits: Vec<Split>,
+    /// The splits in in-order while they are built (every subtree's are contiguous there, so
+    /// the halves of a build can write theirs in parallel), kept so rebuilding does not allocate.
+    splits_in_order: Vec<Split>,
     /// `D`: the tree has `2^D` leaves.
     depth: u32,
 }
 
 impl<T> Default for KdTree<T> {
     fn default() -> Self {
-        KdTree { items: Vec::new(), nodes: Vec::new(), splits: Vec::new(), depth: 0 }
+        KdTree {
+            items: Vec::new(),
+            nodes: Vec::new(),
+            splits: Vec::new(),
+            splits_in_order: Vec::new(),
+            depth: 0,
+        }
     }
 }
 
@@ -139,9 +150,15 @@ impl<T: Clone + Send + Sync> KdTree<T> {
 
         let len = self.nodes.len();
         self.depth = depth_for(len);
+        let leaves = 1usize << self.depth;
+        self.splits_in_order.clear();
+        self.splits_in_order.resize(leaves - 1, Split::default());
+        build_range(&mut self.nodes, &mut self.splits_in_order, len, 0, self.depth, self.depth);
+        // Into heap order (one split per ~LEAF_SIZE items: cheap next to the build).
         self.splits.clear();
-        self.splits.resize((1 << self.depth) - 1, Split::default());
-        build_range(&mut self.nodes, &mut self.splits, len, 0, self.depth, self.depth);
+        self.splits.push(Split::default());
+        let in_order = &self.splits_in_order;
+        self.splits.extend((1..leaves).map(|i| in_order[in_order_index(i, self.depth)]));
 
         gather_into(items, &self.nodes, |k| k.tag as usize, &mut self.items);
         items.clear();
@@ -159,6 +176,15 @@ fn depth_for(len: usize) -> u32 {
         depth += 1;
     }
     depth
+}
+
+/// The in-order index of the internal node with heap index `heap` (≥ 1) in a tree of depth
+/// `depth`: the node at level `l` (the root's is 0), `j`-th from the left, spans leaves
+/// `j·2^h .. (j + 1)·2^h` with `h = depth − l` and has in-order index `j·2^h + 2^(h−1) − 1`.
+fn in_order_index(heap: usize, depth: u32) -> usize {
+    let level = heap.ilog2();
+    let h = depth - level;
+    ((heap - (1 << level)) << h) + (1 << (h - 1)) - 1
 }
 
 /// Storage position where leaf `leaf` of a tree of `2^depth` leaves over `len` items starts.
@@ -199,13 +225,15 @@ impl<T> KdTree<T> {
         let c = Vec3A::from(center);
         let c_axes = center.to_array();
         let (len, depth) = (self.nodes.len(), self.depth);
-        // A subtree: its first leaf `a` and its height `h` (it spans leaves a .. a + 2^h).
-        let mut stack = [(0usize, 0u32); STACK_DEPTH];
+        let leaves = 1usize << depth;
+        // Heap indices of the subtrees still to visit.
+        let mut stack = [0usize; STACK_DEPTH];
         let mut pending = 0;
-        let (mut a, mut h) = (0usize, depth);
+        let mut node = 1usize;
         loop {
-            if h == 0 {
-                let (lo, hi) = (leaf_start(a, len, depth), leaf_start(a + 1, len, depth));
+            if node >= leaves {
+                let leaf = node - leaves;
+                let (lo, hi) = (leaf_start(leaf, len, depth), leaf_start(leaf + 1, len, depth));
                 for (node, item) in self.nodes[lo..hi].iter().zip(&self.items[lo..hi]) {
                     if within_radius_a(Vec3A::from_array(node.p), c, r2) {
                         f(item);
@@ -215,21 +243,18 @@ impl<T> KdTree<T> {
                     return;
                 }
                 pending -= 1;
-                (a, h) = stack[pending];
+                node = stack[pending];
                 continue;
             }
-            h -= 1;
-            let right = a + (1 << h);
-            let split = self.splits[right - 1];
+            let split = self.splits[node];
             // Signed distance from the split plane; the far side's items are at least |d| away
             // along this axis, hence (squared, in f32, monotonically) at least d² away in all.
             let d = c_axes[(split.axis as usize).min(2)] - split.value;
-            let (near, far) = if d <= 0.0 { (a, right) } else { (right, a) };
+            node = 2 * node + usize::from(d > 0.0);
             if d * d <= r2 {
-                stack[pending] = (far, h);
+                stack[pending] = node ^ 1;
                 pending += 1;
             }
-            a = near;
         }
     }
 
@@ -457,25 +482,28 @@ mod tests {
     /// every split above it.
     fn check_layout(tree: &KdTree<Item>) {
         let (len, depth) = (tree.nodes.len(), tree.depth);
-        assert_eq!(tree.splits.len(), (1 << depth) - 1);
+        assert_eq!(tree.splits.len(), 1 << depth);
         for leaf in 0..1usize << depth {
             let size = leaf_start(leaf + 1, len, depth) - leaf_start(leaf, len, depth);
             assert!(size <= LEAF_SIZE, "leaf of {size} items");
             assert!(depth == 0 || size >= LEAF_SIZE / 2, "leaf of {size} items, depth {depth}");
         }
-        for h in 1..=depth {
-            for first in (0..1usize << depth).step_by(1 << h) {
-                let right = first + (1 << (h - 1));
-                let Split { value, axis } = tree.splits[right - 1];
-                let at = |leaf| leaf_start(leaf, len, depth);
-                let coordinate = |k: &Node| k.p[axis as usize];
-                let left = &tree.nodes[at(first)..at(right)];
-                let right = &tree.nodes[at(right)..at(first + (1 << h))];
-                assert!(!left.is_empty() && !right.is_empty());
-                assert!(left.iter().all(|k| coordinate(k) <= value));
-                assert!(right.iter().all(|k| coordinate(k) >= value));
-                assert!(right.iter().any(|k| coordinate(k) == value), "the split is a median");
-            }
+        for heap in 1..1usize << depth {
+            // The subtree of heap node `heap` spans leaves first .. first + 2^h.
+            let level = heap.ilog2();
+            let h = depth - level;
+            let first = (heap - (1 << level)) << h;
+            let right = first + (1 << (h - 1));
+            assert_eq!(in_order_index(heap, depth), right - 1);
+            let Split { value, axis } = tree.splits[heap];
+            let at = |leaf| leaf_start(leaf, len, depth);
+            let coordinate = |k: &Node| k.p[axis as usize];
+            let left = &tree.nodes[at(first)..at(right)];
+            let right = &tree.nodes[at(right)..at(first + (1 << h))];
+            assert!(!left.is_empty() && !right.is_empty());
+            assert!(left.iter().all(|k| coordinate(k) <= value));
+            assert!(right.iter().all(|k| coordinate(k) >= value));
+            assert!(right.iter().any(|k| coordinate(k) == value), "the split is a median");
         }
         assert!(tree.nodes.iter().zip(&tree.items).all(|(k, it)| Vec3::from_array(k.p) == it.p));
     }
