@@ -2,7 +2,8 @@
 //! queries by the view vertices that merge with them (the "M" of VCM).
 //!
 //! [`KdTree`] is the map the renderer uses: rebuilt every iteration from a `Vec` of photons
-//! (the renderer's are 8-byte references into its store of light vertices), stored as an
+//! (the renderer's are references into its store of light vertices, with what a merge reads
+//! of each vertex, so that a merge disc's photons are read in storage order), stored as an
 //! implicit median-split tree (no per-node pointers), queried without allocating.
 //! [`HashGrid`] is SmallVCM's uniform hash grid (cell size 2r), kept for comparison in
 //! `benches/photon_map.rs`; both answer the same query with exactly the same result.
