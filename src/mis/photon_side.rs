@@ -38,7 +38,7 @@ pub struct Predecessor {
     pub coefficient: f32,
 }
 
-/// What a merge needs of a photon and its light sub-path (40 bytes): the photon's own data,
+/// What a merge needs of a photon and its light sub-path (44 bytes): the photon's own data,
 /// which the view side's walk reads, and the light side prepared as the module doc says.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PhotonSide {
@@ -54,8 +54,9 @@ pub struct PhotonSide {
     nearest_root: f32,
     nearest_coefficient: f32,
     /// The other predecessors that can merge: `first .. first + len` of the store.
+    /// (u32: a sub-path may be as long as `--max-depth`, which has no bound.)
     first: u32,
-    len: u16,
+    len: u32,
     /// Whether the connection of the view vertex with z_{b−1} is a technique on the light's
     /// part (z_{b−1} is not a delta vertex).
     joint_connects: bool,
@@ -178,7 +179,7 @@ impl PhotonSide {
             }
         }
         side.connections = connections as f32;
-        side.len = (store.len() - first) as u16;
+        side.len = (store.len() - first) as u32;
         side
     }
 

@@ -25,7 +25,7 @@
 //! read consecutive memory, and items close in space are close in storage. The items need not
 //! hold their position: with [`KdTree::build_with`] they can be small references into the
 //! caller's own store (the renderer's photons are references to its light vertices, with
-//! the 40–68 bytes of the vertex that a merge reads).
+//! the 40–72 bytes of the vertex that a merge reads).
 //!
 //! # Build
 //!
