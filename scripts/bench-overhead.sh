@@ -7,6 +7,10 @@
 # Variants: ovcm (the split evaluator at the default --ovcm-delta 0: Eq. 10 everywhere),
 # ovcm-d01 (--ovcm-delta 0.01: the bands), ovcm-full (the full-path evaluator, --general-mis, as OVCM was weighed
 # before the split evaluator), vcm-star, vcm-corr.
+# Then (OVERHEAD_STEADY=1, the default) the steady-state wall-time ratios of vcm-split, ovcm and
+# vcm-star over vcm at 128² and 512², 1 and 2 threads, interleaved: scripts/ovcm-cost.sh's
+# timed rows (the difference of a 1 + K- and a 1-iteration run, so the first iteration's
+# buffer growth, loading and the BVH build are left out; best of COST_REPEATS, default 3).
 #   scripts/bench-overhead.sh [SCENE ...]     (default: every bundled scene; big-mesh small)
 #   OVERHEAD_SIZE=128 scripts/bench-overhead.sh veach-bidir
 set -euo pipefail
@@ -78,3 +82,10 @@ if with_time:
 print(f"| {s} | {iv/1e6:.0f} M | " + " | ".join(cells) + " |")
 PY
 done
+
+if [ "${OVERHEAD_STEADY:-1}" = 1 ]; then
+    echo
+    echo "Steady state, wall time per iteration over vcm's (scripts/ovcm-cost.sh):"
+    OVCM="$bin" COST_CALLGRIND=0 COST_CONFIGS="${OVERHEAD_STEADY_CONFIGS:-128 512}" \
+        scripts/ovcm-cost.sh "${scenes[@]}"
+fi
