@@ -325,10 +325,10 @@ mod tests {
         let o = estimate(&ovcm, 0, false);
         assert_eq!(part(&o, "light vertices"), 10_000_000 * densities as u64);
         // Its photons carry what a merge reads (a reference, 28 bytes of the vertex and the
-        // 44-byte light side); each vertex has one more light side in the chunk, and each
+        // 48-byte light side); each vertex has one more light side in the chunk, and each
         // sub-path at most (10 − 1)(10 − 2)/2 = 36 predecessor records of 16 bytes.
-        assert_eq!(part(&o, "photon map"), 10_000_000 * (2 * 80 + 17));
-        assert_eq!(part(&o, "merge records"), 1_000_000 * (10 * 44 + 36 * 16));
+        assert_eq!(part(&o, "photon map"), 10_000_000 * (2 * 84 + 17));
+        assert_eq!(part(&o, "merge records"), 1_000_000 * (10 * 48 + 36 * 16));
         assert!(!v.parts.iter().any(|(n, _)| *n == "merge records"));
         let bpt = RenderSettings { algorithm: Algorithm::Bpt, ..vcm.clone() };
         assert!(!estimate(&bpt, 0, false).parts.iter().any(|(n, _)| *n == "photon map"));

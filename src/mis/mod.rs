@@ -4,14 +4,15 @@
 //!   (vcm-corr, ovcm-corr, `--general-mis`), the reference the others are tested against;
 //! * `split_path`: OVCM's and VCM*'s weights from the two stored sub-paths, without
 //!   assembling a path;
-//! * `photon_side`: a merge's light side prepared once per photon at trace time, which the
-//!   split evaluator reads for OVCM (δ = 0) and the uniform count instead of walking it;
+//! * `prepared_side`: a side prepared once for every technique joined at its last vertex (a
+//!   photon's light side at trace time, a view vertex's view side), which the split
+//!   evaluator reads for OVCM (δ = 0) and the uniform count instead of walking it;
 //! * `sub_path`: the per-vertex record all of them read;
 //! * `reuse`: how a merge counts (the reuse rule each heuristic is), and which evaluator weighs.
 
 pub mod correlation;
 pub mod full_path;
-pub mod photon_side;
+pub mod prepared_side;
 pub mod reuse;
 pub mod split_path;
 pub mod sub_path;

@@ -97,7 +97,7 @@ impl SideRule {
     /// The connection that keeps y_0 … y_{m−1} on this side, y_m moved to the other: how often
     /// it counts (light tracing nΦ, the others once), 0 if it is not a technique
     /// (`previous_delta`: y_{m−1} is a delta vertex).
-    pub(super) fn connection(&self, m: usize, y: &SubPathDensities, previous_delta: bool) -> f64 {
+    pub fn connection(&self, m: usize, y: &SubPathDensities, previous_delta: bool) -> f64 {
         let (valid, count) = if m == 0 {
             (self.source_hittable, 1.0)
         } else if m == 1 && self.is_view {
@@ -347,49 +347,6 @@ where
     let total = joint + v.total + l.total;
     if this > 0.0 && total.is_finite() {
         this / total
-    } else {
-        0.0
-    }
-}
-
-/// The light side's part of a merge's weight, when it was prepared with the photon
-/// (`photon_side`) instead of walked.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LightTerms {
-    /// Every technique that moves the joint into the light side, relative to the joint's.
-    pub total: f64,
-    /// Whether the light side's joint vertex can take part in the joint's connection.
-    pub joint_connects: bool,
-}
-
-/// The weight of the merge at the view side's last vertex whose light side was prepared with
-/// its photon (`photon_side`): the view side walked as [`balance_weight`] walks it, the light
-/// side's terms `light` read. Merges count `count`: the uniform count or OVCM without bands
-/// (VCM* and the bands need the light walk itself).
-pub fn prepared_merge_weight<V>(
-    view: &Side<V>,
-    light: LightTerms,
-    setup: &MergeSetup,
-    count: MergeCount,
-) -> f64
-where
-    V: SubPathRecords + ?Sized,
-{
-    let a = view.vertices.count();
-    if a < 2 {
-        return 0.0;
-    }
-    let y = view.vertices.densities(a - 1);
-    let joint =
-        if view.rule.set.connections && !y.delta && light.joint_connects { 1.0 } else { 0.0 };
-    let count = match count {
-        MergeCount::Ovcm { reuse, epsilon } => Count::Ovcm { reuse, epsilon },
-        MergeCount::Uniform(n) | MergeCount::VcmStar { light_paths: n, .. } => Count::Uniform(n),
-    };
-    let v = walk(view, setup, count);
-    let total = joint + v.total + light.total;
-    if v.merge_at_joint > 0.0 && total.is_finite() {
-        v.merge_at_joint / total
     } else {
         0.0
     }

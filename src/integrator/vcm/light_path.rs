@@ -9,7 +9,7 @@ use crate::embree::Ray;
 use crate::footprint::Footprint;
 use crate::light::Light;
 use crate::material::{Bsdf, TransportMode};
-use crate::mis::photon_side::{PathSteps, PhotonSide, Predecessor};
+use crate::mis::prepared_side::{PathSteps, Predecessor, PreparedSide};
 use crate::mis::vcm_sums::PartialSums;
 use crate::sampling::Sampler;
 use crate::scene::SurfaceHit;
@@ -30,8 +30,8 @@ pub(super) struct LightChunk {
     pub(super) densities: Vec<SubPathDensities>,
     /// The split evaluator's merge records (OVCM at δ = 0, the uniform count): each vertex's
     /// light side prepared for merges, index for index, and the predecessors they refer to
-    /// (`crate::mis::photon_side`); empty with the other weights.
-    pub(super) photon_sides: Vec<PhotonSide>,
+    /// (`crate::mis::prepared_side`); empty with the other weights.
+    pub(super) photon_sides: Vec<PreparedSide>,
     pub(super) predecessors: Vec<Predecessor>,
     /// The split evaluator's scratch for one sub-path's steps while its photons are prepared.
     pub(super) path_steps: PathSteps,
@@ -42,17 +42,15 @@ pub(super) struct LightChunk {
 }
 
 impl LightChunk {
-    /// The stored vertex `vertex` of this chunk's sub-path `info` as the light side of a
+    /// The stored vertex `index` of this chunk's sub-path `info` as the light side of a
     /// technique.
-    pub(super) fn end<'c>(
-        &'c self,
-        info: &'c LightPathInfo,
-        vertex: &'c LightVertex,
-    ) -> LightEnd<'c> {
+    pub(super) fn end<'c>(&'c self, info: &'c LightPathInfo, index: usize) -> LightEnd<'c> {
+        let vertex = &self.vertices[index];
         let source = info.densities as usize;
         let end = source + vertex.path_length as usize;
         let path = self.densities.get(source..=end).unwrap_or_default();
-        LightEnd { vertex, path, info }
+        let prepared = self.photon_sides.get(index).map(|side| (side, &self.predecessors[..]));
+        LightEnd { vertex, path, info, prepared }
     }
 }
 
@@ -176,6 +174,7 @@ impl<W: Weights> VcmPass<'_, W> {
             path,
         };
         let start = out.densities.len();
+        out.path_steps.restart();
         recorder.light_source(&mut out.densities, || SubPathDensities {
             own_a: direct_pdf_a,
             footprint: Footprint::start(info.light_area),
@@ -249,11 +248,29 @@ impl<W: Weights> VcmPass<'_, W> {
             );
             if vertex.connectable() {
                 out.vertices.push(vertex);
+                self.weights.prepare_light_vertex(out, &info, start);
             }
             if !vertex.delta && !self.defers_light_tracing() && self.light_traces(&vertex) {
-                let splat = (&mut out.splats, &mut out.rays);
-                let path = &out.densities[start..];
-                self.splat_vertex_to_camera(&vertex, path, &info, &bsdf, splat, &mut *scratch);
+                let LightChunk {
+                    densities,
+                    splats,
+                    rays,
+                    vertices,
+                    photon_sides,
+                    predecessors,
+                    ..
+                } = &mut *out;
+                // The side just prepared, if the vertex was stored and the weights prepare
+                // sides (they follow the stored vertices one for one).
+                let prepared = match photon_sides.last() {
+                    Some(side) if vertex.connectable() && photon_sides.len() == vertices.len() => {
+                        Some((side, &predecessors[..]))
+                    }
+                    _ => None,
+                };
+                let path = &densities[start..];
+                let joined = LightEnd { vertex: &vertex, path, info: &info, prepared };
+                self.splat_vertex_to_camera(joined, &bsdf, (splats, rays), &mut *scratch);
             }
             if state.path_length + 2 > engine.settings.max_depth {
                 break;
@@ -296,22 +313,21 @@ impl<W: Weights> VcmPass<'_, W> {
             let source = info.densities as usize;
             let path = &densities[source..=source + v.path_length as usize];
             let bsdf = self.light_bsdf(v);
-            self.splat_vertex_to_camera(v, path, info, &bsdf, (&mut *splats, &mut *rays), scratch);
+            let joined = LightEnd { vertex: v, path, info, prepared: None };
+            self.splat_vertex_to_camera(joined, &bsdf, (&mut *splats, &mut *rays), scratch);
         }
     }
 
-    /// Connects light vertex `v`, the end of a light sub-path whose densities from its source
-    /// are `path` (empty with the constant-cost weights), to the camera (s = 1)
-    /// [tech. rep. (46)-(47)].
+    /// Connects the light vertex of `joined` (its densities from its source empty with the
+    /// constant-cost weights) to the camera (s = 1) [tech. rep. (46)-(47)].
     pub(super) fn splat_vertex_to_camera(
         &self,
-        v: &LightVertex,
-        path: &[SubPathDensities],
-        info: &LightPathInfo,
+        joined: LightEnd,
         bsdf: &Bsdf,
         out: Splats,
         scratch: &mut W::Scratch,
     ) {
+        let v = joined.vertex;
         let to_camera = (self.camera.position - v.position).normalize_or_zero();
         let eval = bsdf.eval(v.wo, to_camera, TransportMode::Importance);
         if eval.f == Rgb::ZERO {
@@ -319,7 +335,6 @@ impl<W: Weights> VcmPass<'_, W> {
         }
         let mut weight = |camera_pdf_a: f32, pixel_pdf_w: f32, distance: f32| {
             let light_rev_w = eval.pdf_w_rev;
-            let joined = LightEnd { vertex: v, path, info };
             let link = CameraLink { joined, camera_pdf_a, pixel_pdf_w, distance, light_rev_w };
             self.weights.light_tracing(&link, scratch)
         };

@@ -7,7 +7,7 @@
 //! of their vertices (light tracing splatted by image band, the bands summed in parallel), a
 //! kd-tree of the photons is built (each a reference to its vertex with what a merge reads of
 //! it: its arrival, and its partial sums or, with the split evaluator, its light side prepared
-//! when its sub-path was traced, `crate::mis::photon_side`), then one view sub-path per
+//! when its sub-path was traced, `crate::mis::prepared_side`), then one view sub-path per
 //! pixel connects to the light source (next-event estimation), to the vertices of "its" light
 //! sub-path, and merges with the photons near each of its vertices.
 //!
@@ -103,13 +103,13 @@ impl Weighting {
     /// predecessor record for each of its predecessors beyond the nearest, at most
     /// (D − 1)(D − 2) / 2 a sub-path.
     pub fn merge_record_bytes(&self, max_depth: u32) -> u64 {
-        use crate::mis::photon_side::{PhotonSide, Predecessor};
+        use crate::mis::prepared_side::{Predecessor, PreparedSide};
         if self.evaluator != Evaluator::Split || !self.rule.prepares_light_sides() {
             return 0;
         }
         let depth = u64::from(max_depth);
         let predecessors = depth.saturating_sub(1) * depth.saturating_sub(2) / 2;
-        depth * std::mem::size_of::<PhotonSide>() as u64
+        depth * std::mem::size_of::<PreparedSide>() as u64
             + predecessors * std::mem::size_of::<Predecessor>() as u64
     }
 }
@@ -468,7 +468,7 @@ impl Vcm {
 fn photon_in(chunks: &[LightChunk], r: VertexRef) -> LightEnd<'_> {
     let chunk = &chunks[r.chunk as usize];
     let vertex = &chunk.vertices[r.index as usize];
-    chunk.end(&chunk.paths[vertex.path as usize % LIGHT_CHUNK], vertex)
+    chunk.end(&chunk.paths[vertex.path as usize % LIGHT_CHUNK], r.index as usize)
 }
 
 /// The light vertex `r` refers to.
@@ -500,11 +500,11 @@ impl<W: Weights> VcmPass<'_, W> {
                 // its vertices later, so they are not kept.
                 chunk.vertices.truncate(start);
                 chunk.densities.truncate(source);
+                chunk.photon_sides.truncate(start);
             }
             info.start = start as u32;
             info.end = chunk.vertices.len() as u32;
             info.densities = source as u32;
-            self.weights.prepare_photons(chunk, &info);
             chunk.paths.push(info);
         }
     }

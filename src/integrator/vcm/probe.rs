@@ -86,6 +86,7 @@ impl<W: Weights> ViewVisitor for Probe<'_, '_, W> {
         let i = at.view.len() - 1;
         let mut scratch = GeneralPath::default();
         let mut weights_scratch = W::Scratch::default();
+        pass.weights.prepare_view(at, &mut weights_scratch);
         // The merge with the nearest photon: its reuse factor (once), and its full path's
         // footprints at the first vertex.
         let nearest = nearest_photon(pass, self.photons, at.surface.point, pass.k.radius)

@@ -15,7 +15,7 @@ use super::weights::{
 use super::{Arrival, Buffers, IterationConstants, Photon, PhotonBuffers, Vcm, VertexRef};
 use crate::footprint::Footprint;
 use crate::mis::full_path::{MergeSetup, TechniqueSet};
-use crate::mis::photon_side::PhotonSide;
+use crate::mis::prepared_side::{self, Approach, PathSteps, Predecessor, PreparedSide, SideTerms};
 use crate::mis::split_path::{self, MergeCount, Own, Side, SideRule, Step};
 use crate::mis::sub_path::SubPathDensities;
 use crate::timing::{self as profile, Kind};
@@ -31,9 +31,21 @@ pub(super) struct SplitWeights {
     pub(super) view_rule: SideRule,
     /// The light side's rules, of sources that view sub-paths cannot ([0]) and can ([1]) hit.
     light_rules: [SideRule; 2],
-    /// Whether merges read their light side prepared with the photon (`PhotonSide`): every
-    /// count but VCM*'s and the bands', which walk it.
-    prepared_merges: bool,
+    /// Whether the techniques read prepared sides (`crate::mis::prepared_side`) instead of
+    /// walking them: every count but VCM*'s and the bands'. Emitter hits walk anyway (their
+    /// view side ends before the vertex the techniques are prepared at).
+    prepared: bool,
+}
+
+/// The split evaluator's working memory of one thread: the view side prepared at the view
+/// vertex whose techniques are being weighed ([`Weights::prepare_view`]).
+#[derive(Default)]
+pub(super) struct ViewScratch {
+    side: PreparedSide,
+    store: Vec<Predecessor>,
+    steps: PathSteps,
+    /// The length of the view sub-path it was prepared for (0: none).
+    prepared_for: usize,
 }
 
 /// A photon of the split evaluator: the light vertex, and its light side prepared for merges
@@ -42,7 +54,7 @@ pub(super) struct SplitWeights {
 pub(super) struct SplitPhoton {
     vertex: VertexRef,
     arrival: Arrival,
-    side: PhotonSide,
+    side: PreparedSide,
 }
 
 impl Photon for SplitPhoton {
@@ -203,7 +215,7 @@ impl SplitWeights {
         };
         let light_rules =
             [false, true].map(|hittable| SplitWeights::light_rule_of(&view_rule, hittable));
-        let prepared_merges = reuse.rule.prepares_light_sides()
+        let prepared = reuse.rule.prepares_light_sides()
             && matches!(count, MergeCount::Uniform(_) | MergeCount::Ovcm { .. });
         SplitWeights {
             count,
@@ -211,7 +223,7 @@ impl SplitWeights {
             setup: reuse.setup(),
             view_rule,
             light_rules,
-            prepared_merges: prepared_merges && engine.use_vm,
+            prepared,
         }
     }
 }
@@ -256,24 +268,44 @@ impl SplitWeights {
         self.weight(&view_side, &light, Own::LightSource)
     }
 
-    /// t = 1 on a distant light: next-event estimation from the last view vertex.
+    /// t = 1 on a distant light: next-event estimation from the last view vertex (from its
+    /// `prepared` view side, if given).
     fn distant_next_event(
         &self,
-        view: &[SubPathDensities],
+        at: &ViewVertex,
         end: &DistantEnd,
         sample: &NextEvent,
+        prepared: Option<&ViewScratch>,
     ) -> f32 {
         let (source, beam) = self.distant_source(end, sample.bsdf_fwd_w);
-        let light = self.source_side(&source, end.pick, !end.delta_direction);
         let last_rev_a = end.pdf_pos * sample.cos_to_light;
-        let mut view_side = self.view_side(view, last_rev_a, sample.bsdf_rev_w);
+        let hittable = !end.delta_direction;
+        if let Some(scratch) = prepared {
+            let light_scale = 1.0 / end.pick.sqrt();
+            let source = (&source[0], hittable);
+            return self.prepared_next_event(
+                at,
+                scratch,
+                sample,
+                source,
+                (beam, light_scale, last_rev_a),
+            );
+        }
+        let light = self.source_side(&source, end.pick, hittable);
+        let mut view_side = self.view_side(at.view, last_rev_a, sample.bsdf_rev_w);
         view_side.other_footprint = beam;
         view_side.other_p0 = end.pick;
         self.weight(&view_side, &light, Own::Joint)
     }
 
-    /// t = 1: next-event estimation from the last view vertex to a light at a finite distance.
-    fn finite_next_event(&self, view: &[SubPathDensities], sample: &NextEvent) -> f32 {
+    /// t = 1: next-event estimation from the last view vertex to a light at a finite distance
+    /// (from its `prepared` view side, if given).
+    fn finite_next_event(
+        &self,
+        at: &ViewVertex,
+        sample: &NextEvent,
+        prepared: Option<&ViewScratch>,
+    ) -> f32 {
         let (ls, pick) = (sample.ls, sample.pick);
         let d = ls.distance;
         let surface = sample.on_surface();
@@ -284,50 +316,177 @@ impl SplitWeights {
             footprint: Footprint::start(area),
             ..SubPathDensities::default()
         }];
-        let light_side = self.source_side(&source, pick, surface);
         let last_rev_a = ls.emission_pdf_w * sample.cos_to_light / (d * d);
-        let mut view_side = self.view_side(view, last_rev_a, sample.bsdf_rev_w);
-        view_side.other_footprint = self.across(source[0].footprint, ls.emission_pdf_w, d);
+        let other = self.across(source[0].footprint, ls.emission_pdf_w, d);
+        if let Some(scratch) = prepared {
+            let light_scale = 1.0 / pick.sqrt();
+            let source = (&source[0], surface);
+            return self.prepared_next_event(
+                at,
+                scratch,
+                sample,
+                source,
+                (other, light_scale, last_rev_a),
+            );
+        }
+        let light_side = self.source_side(&source, pick, surface);
+        let mut view_side = self.view_side(at.view, last_rev_a, sample.bsdf_rev_w);
+        view_side.other_footprint = other;
         view_side.other_p0 = pick;
         self.weight(&view_side, &light_side, Own::Joint)
     }
 }
 
 impl SplitWeights {
-    /// [`Weights::merge`] from the photon's prepared light side: the view side walked, the
-    /// light side read (`crate::mis::photon_side`).
-    fn prepared_merge(&self, at: &ViewVertex, merge: &MergeSample<SplitPhoton>) -> f32 {
-        let view = at.view;
+    /// The view side prepared at `at` (by [`Weights::prepare_view`]) as a technique reaching
+    /// it along `approach` sees it.
+    fn view_terms(&self, at: &ViewVertex, scratch: &ViewScratch, approach: &Approach) -> SideTerms {
+        debug_assert_eq!(scratch.prepared_for, at.view.len(), "view side not prepared here");
+        let area = self.setup.merge_area;
+        scratch.side.joined_terms::<true>(&scratch.store, approach, area, self.count)
+    }
+
+    /// The joint connection's term of a technique joining view vertex `y` (a connection, not
+    /// light tracing) to a light vertex that is (`light_connects`) or is not a delta vertex.
+    fn joint(&self, y: &SubPathDensities, light_connects: bool) -> f64 {
+        let connects = self.view_rule.set.connections && !y.delta && light_connects;
+        if connects {
+            1.0
+        } else {
+            0.0
+        }
+    }
+
+    /// A light side of the source `source` alone (next-event estimation), whose light view
+    /// sub-paths can (`hittable`) or cannot hit: the view sub-path reaching it.
+    fn source_total(&self, source: &SubPathDensities, hittable: bool) -> f64 {
+        let reach = self.light_rule(hittable).connection(0, source, false);
+        reach * (source.rev_a as f64 / source.own_a as f64)
+    }
+
+    /// Next-event estimation's weight from the prepared view side: the light side is the
+    /// source `source` (`hittable` or not), its footprint grown into the view vertex
+    /// `other`, its light's 1 / √p0 `light_scale`, the view vertex reached with `last_rev_a`.
+    fn prepared_next_event(
+        &self,
+        at: &ViewVertex,
+        scratch: &ViewScratch,
+        sample: &NextEvent,
+        (source, hittable): (&SubPathDensities, bool),
+        (other, light_scale, last_rev_a): (Footprint, f32, f32),
+    ) -> f32 {
+        let Some(y) = at.view.last() else { return 0.0 };
+        let approach =
+            Approach { other, other_scale: light_scale, last_rev_a, rev_w: sample.bsdf_rev_w };
+        profile::time(Kind::Mis, || {
+            let view = self.view_terms(at, scratch, &approach);
+            let light = self.source_total(source, hittable);
+            let joint = self.joint(y, !source.delta);
+            prepared_side::balance(joint, joint, view.total, light) as f32
+        })
+    }
+
+    /// [`Weights::connection`] from the prepared view side and the light vertex's prepared
+    /// light side.
+    fn prepared_connection(
+        &self,
+        at: &ViewVertex,
+        scratch: &ViewScratch,
+        link: &Link,
+        (light_side, store): (&PreparedSide, &[Predecessor]),
+    ) -> f32 {
+        let (view, info) = (at.view, link.joined.info);
         let Some(y) = view.last() else { return 0.0 };
+        let z = &link.joined.vertex;
+        let approach = Approach {
+            other: self.across(light_side.footprint, link.light_fwd_w, link.distance),
+            other_scale: light_side.light_scale,
+            last_rev_a: link.light_fwd_a,
+            rev_w: link.camera_rev_w,
+        };
+        let light_approach = Approach {
+            other: self.across(y.footprint, link.camera_fwd_w, link.distance),
+            other_scale: 1.0,
+            last_rev_a: link.camera_fwd_a,
+            rev_w: link.light_rev_w,
+        };
+        debug_assert!(!z.delta && info.selection > 0.0);
+        profile::time(Kind::Mis, || {
+            let area = self.setup.merge_area;
+            let view = self.view_terms(at, scratch, &approach);
+            let light = light_side.joined_terms::<false>(store, &light_approach, area, self.count);
+            let joint = self.joint(y, true);
+            prepared_side::balance(joint, joint, view.total, light.total) as f32
+        })
+    }
+
+    /// [`Weights::light_tracing`] from the light vertex's prepared side: the view side is the
+    /// pinhole alone, which adds nothing.
+    fn prepared_light_tracing(
+        &self,
+        camera: &CameraLink,
+        (light_side, store): (&PreparedSide, &[Predecessor]),
+    ) -> f32 {
+        let approach = Approach {
+            other: self.across(Footprint::start(0.0), camera.pixel_pdf_w, camera.distance),
+            other_scale: 1.0,
+            last_rev_a: camera.camera_pdf_a,
+            rev_w: camera.light_rev_w,
+        };
+        let connects = self.view_rule.set.light_tracing && !camera.joined.vertex.delta;
+        let joint = if connects { self.setup.light_paths } else { 0.0 };
+        profile::time(Kind::Mis, || {
+            let area = self.setup.merge_area;
+            let light = light_side.joined_terms::<false>(store, &approach, area, self.count);
+            prepared_side::balance(joint, joint, 0.0, light.total) as f32
+        })
+    }
+
+    /// [`Weights::merge`] from the prepared view side and the photon's prepared light side.
+    fn prepared_merge(
+        &self,
+        at: &ViewVertex,
+        scratch: &ViewScratch,
+        merge: &MergeSample<SplitPhoton>,
+    ) -> f32 {
+        let Some(y) = at.view.last() else { return 0.0 };
         let side = &merge.photon.side;
         let store = &merge.chunks[merge.photon.vertex.chunk as usize].predecessors;
+        // The photon is x_i itself: its own density is its light-side one, and its light
+        // footprint is already at the view vertex. The light side ends before the photon,
+        // which the view vertex reaches along the photon's incoming direction.
+        let approach = Approach {
+            other: side.footprint,
+            other_scale: side.light_scale,
+            last_rev_a: side.own_a,
+            rev_w: merge.camera_rev_w,
+        };
+        let light_approach = Approach {
+            other: y.footprint,
+            other_scale: 1.0,
+            last_rev_a: 0.0,
+            rev_w: merge.camera_fwd_w,
+        };
         profile::time(Kind::Mis, || {
-            let light = side.light_terms(
-                store,
-                y.footprint,
-                merge.camera_fwd_w,
-                self.setup.merge_area,
-                self.count,
-            );
-            // As in `merge`: the photon's own density is its light-side one, and its light
-            // footprint crosses into the view vertex.
-            let mut view_side = self.view_side(view, side.own_a, merge.camera_rev_w);
-            view_side.other_footprint = side.footprint;
-            view_side.other_p0 = side.selection;
-            split_path::prepared_merge_weight(&view_side, light, &self.setup, self.count) as f32
+            let area = self.setup.merge_area;
+            let view = self.view_terms(at, scratch, &approach);
+            let light = side.light_terms(store, &light_approach, area, self.count);
+            let joint = self.joint(y, light.joint_connects);
+            prepared_side::balance(view.merge_at_joint, joint, view.total, light.total) as f32
         })
     }
 }
 
 thread_local! {
-    /// The split evaluator's per-thread buffer for view sub-paths.
-    static VIEW_BUFFER: RefCell<Vec<SubPathDensities>> = const { RefCell::new(Vec::new()) };
+    /// The split evaluator's per-thread buffers: a view sub-path and its prepared side.
+    static VIEW_BUFFERS: RefCell<(Vec<SubPathDensities>, ViewScratch)> =
+        RefCell::new(Default::default());
 }
 
 impl Weights for SplitWeights {
     type Recorder = SplitWeights;
     type Kept = SplitWeights;
-    type Scratch = ();
+    type Scratch = ViewScratch;
     const KEEPS_DENSITIES: bool = true;
     type Photon = SplitPhoton;
 
@@ -337,24 +496,50 @@ impl Weights for SplitWeights {
         SplitPhoton { vertex, arrival: Arrival::of(&chunk.vertices[index]), side }
     }
 
-    /// Each stored vertex's light side, prepared for the merges that will find it.
-    fn prepare_photons(&self, chunk: &mut LightChunk, info: &LightPathInfo) {
-        if !self.prepared_merges {
+    /// The light side of the vertex just stored, prepared for the merges that will find it,
+    /// the connections that will join it and its light tracing.
+    fn prepare_light_vertex(&self, chunk: &mut LightChunk, info: &LightPathInfo, source: usize) {
+        if !self.prepared {
             return;
         }
-        let stored = info.start as usize..info.end as usize;
         let LightChunk { vertices, densities, photon_sides, predecessors, path_steps, .. } = chunk;
-        let Some(last) = vertices[stored.clone()].last() else { return };
-        let source = info.densities as usize;
-        let path = &densities[source..=source + last.path_length as usize];
-        path_steps.prepare(path, &self.light_rule(info.hittable), info.selection);
-        for v in &vertices[stored] {
-            let b = v.path_length as usize;
-            // rev_a of the photon's predecessor per unit of the view vertex's density W.
-            let g = toward_source_area(1.0, &path[b], b == 1, info);
-            let side = PhotonSide::prepare(path, path_steps, b, g, info.selection, predecessors);
-            photon_sides.push(side);
+        let Some(v) = vertices.last() else { return };
+        let b = v.path_length as usize;
+        let path = &densities[source..=source + b];
+        // As the light walk scales its roots: once, by 1 / √p0.
+        let light_scale = 1.0 / info.selection.sqrt();
+        path_steps.update(path, b, &self.light_rule(info.hittable), light_scale);
+        // rev_a of the vertex's predecessor per unit of the density W it is sampled with.
+        let g = toward_source_area(1.0, &path[b], b == 1, info);
+        let side = PreparedSide::prepare(path, path_steps, b, g, light_scale, predecessors);
+        debug_assert_eq!(photon_sides.len() + 1, vertices.len(), "sides follow the vertices");
+        photon_sides.push(side);
+    }
+
+    /// The view side of `at`, prepared for its next-event estimation, connections and merges.
+    fn prepare_view(&self, at: &ViewVertex, scratch: &mut ViewScratch) {
+        let view = at.view;
+        let a = view.len();
+        if !self.prepared || a < 2 {
+            return;
         }
+        let ViewScratch { side, store, steps, prepared_for } = scratch;
+        // Every view sub-path's first vertex comes with the pinhole alone before it.
+        if a == 2 {
+            steps.restart();
+        }
+        steps.update(view, a - 1, &self.view_rule, 1.0);
+        *prepared_for = 0;
+        if at.bsdf.is_delta() {
+            return; // no technique here; the steps are kept for the next vertex
+        }
+        let y = &view[a - 1];
+        // rev_a of y_{a−2} per unit of the density W it is sampled with (the pinhole y_0
+        // takes no part).
+        let g = if a >= 3 { y.cos_prev / (y.distance_prev * y.distance_prev) } else { 0.0 };
+        store.clear();
+        *side = PreparedSide::prepare(view, steps, a - 1, g, 1.0, store);
+        *prepared_for = a;
     }
 
     fn for_pass(engine: &Vcm, k: &IterationConstants) -> SplitWeights {
@@ -369,11 +554,14 @@ impl Weights for SplitWeights {
         self
     }
 
-    fn with_buffers<R>(f: impl FnOnce(&mut Vec<SubPathDensities>, &mut ()) -> R) -> R {
-        VIEW_BUFFER.with(|buffer| match buffer.try_borrow_mut() {
-            Ok(mut view) => f(&mut view, &mut ()),
-            // Re-entered on this thread (a probe inside a render): a buffer of its own.
-            Err(_) => f(&mut Vec::new(), &mut ()),
+    fn with_buffers<R>(f: impl FnOnce(&mut Vec<SubPathDensities>, &mut ViewScratch) -> R) -> R {
+        VIEW_BUFFERS.with(|buffers| match buffers.try_borrow_mut() {
+            Ok(mut buffers) => {
+                let (view, scratch) = &mut *buffers;
+                f(view, scratch)
+            }
+            // Re-entered on this thread (a probe inside a render): buffers of its own.
+            Err(_) => f(&mut Vec::new(), &mut ViewScratch::default()),
         })
     }
 
@@ -396,7 +584,7 @@ impl Weights for SplitWeights {
     }
 
     /// t = 0: the view sub-path x_0 … x_k ended on a surface light.
-    fn emitter_hit(&self, at: &ViewVertex, hit: &EmitterHit, _: &mut ()) -> f32 {
+    fn emitter_hit(&self, at: &ViewVertex, hit: &EmitterHit, _: &mut ViewScratch) -> f32 {
         let view = at.view;
         let k = view.len() - 1;
         let on_light = view[k];
@@ -416,22 +604,26 @@ impl Weights for SplitWeights {
         self.weight(&view_side, &light, Own::LightSource)
     }
 
-    fn environment(&self, hit: &EnvironmentHit, _: &mut ()) -> Option<f32> {
+    fn environment(&self, hit: &EnvironmentHit, _: &mut ViewScratch) -> Option<f32> {
         let (state, view) = (hit.state, hit.view);
         let end = hit.distant_end()?;
         Some(self.distant_hit(view, &end, state.pending_pdf_w, state.pending_cos))
     }
 
-    fn next_event(&self, at: &ViewVertex, sample: &NextEvent, _: &mut ()) -> f32 {
+    fn next_event(&self, at: &ViewVertex, sample: &NextEvent, scratch: &mut ViewScratch) -> f32 {
+        let prepared = self.prepared.then_some(&*scratch);
         match sample.distant_end() {
-            Some(end) => self.distant_next_event(at.view, &end, sample),
-            None => self.finite_next_event(at.view, sample),
+            Some(end) => self.distant_next_event(at, &end, sample, prepared),
+            None => self.finite_next_event(at, sample, prepared),
         }
     }
 
     /// 2 ≤ s ≤ k: the last view vertex joined to the last vertex of the light side.
-    fn connection(&self, at: &ViewVertex, link: &Link, _: &mut ()) -> f32 {
+    fn connection(&self, at: &ViewVertex, link: &Link, scratch: &mut ViewScratch) -> f32 {
         let joined = &link.joined;
+        if let (true, Some(light_side)) = (self.prepared, joined.prepared) {
+            return self.prepared_connection(at, scratch, link, light_side);
+        }
         let (view, light, info) = (at.view, joined.path, joined.info);
         let (Some(y), Some(z)) = (view.last(), light.last()) else { return 0.0 };
         let mut view_side = self.view_side(view, link.light_fwd_a, link.camera_rev_w);
@@ -443,8 +635,11 @@ impl Weights for SplitWeights {
     }
 
     /// s = 1: the last vertex of the light side connected to the camera.
-    fn light_tracing(&self, camera: &CameraLink, _: &mut ()) -> f32 {
+    fn light_tracing(&self, camera: &CameraLink, _: &mut ViewScratch) -> f32 {
         let joined = &camera.joined;
+        if let (true, Some(light_side)) = (self.prepared, joined.prepared) {
+            return self.prepared_light_tracing(camera, light_side);
+        }
         let (light, info) = (joined.path, joined.info);
         let pinhole = [SubPathDensities { own_a: 1.0, ..SubPathDensities::default() }];
         let view_side = Side::stored(&pinhole[..], self.view_rule, 1.0);
@@ -455,9 +650,14 @@ impl Weights for SplitWeights {
     }
 
     /// A merge of the last view vertex with `photon`, the last vertex of its light sub-path.
-    fn merge(&self, at: &ViewVertex, merge: &MergeSample<SplitPhoton>, _: &mut ()) -> f32 {
-        if self.prepared_merges {
-            return self.prepared_merge(at, merge);
+    fn merge(
+        &self,
+        at: &ViewVertex,
+        merge: &MergeSample<SplitPhoton>,
+        scratch: &mut ViewScratch,
+    ) -> f32 {
+        if self.prepared {
+            return self.prepared_merge(at, scratch, merge);
         }
         let (camera_fwd_w, camera_rev_w) = (merge.camera_fwd_w, merge.camera_rev_w);
         let LightEnd { path: light, info, .. } = photon_in(merge.chunks, merge.photon.vertex);

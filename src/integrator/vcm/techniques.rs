@@ -121,7 +121,7 @@ impl<W: Weights> VcmPass<'_, W> {
         let path = &chunk.vertices[info.start as usize..info.end as usize];
         let mut sum = Rgb::ZERO;
         let mut batch = self.engine.settings.connection_packets.then(ShadowBatch::default);
-        for v in path {
+        for (index, v) in (info.start as usize..).zip(path) {
             // Vertices are stored in order of path length.
             if v.path_length + 1 + state.path_length > self.engine.settings.max_depth {
                 break;
@@ -161,7 +161,7 @@ impl<W: Weights> VcmPass<'_, W> {
                 continue;
             }
             let link = Link {
-                joined: chunk.end(info, v),
+                joined: chunk.end(info, index),
                 distance,
                 camera_fwd_w: camera_eval.pdf_w_fwd,
                 camera_fwd_a: camera_pdf_a,

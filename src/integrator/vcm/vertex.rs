@@ -1,6 +1,7 @@
 //! The records of sub-path vertices: the densities the general evaluator walks, the stored
 //! light vertices, and the state of a sub-path while it is traced.
 
+use crate::mis::prepared_side::{Predecessor, PreparedSide};
 pub use crate::mis::sub_path::SubPathDensities;
 use crate::mis::vcm_sums::PartialSums;
 use crate::photon::Positioned;
@@ -81,6 +82,9 @@ pub(super) struct LightEnd<'a> {
     pub(super) vertex: &'a LightVertex,
     pub(super) path: &'a [SubPathDensities],
     pub(super) info: &'a LightPathInfo,
+    /// The vertex's light side prepared when it was traced, and the store of its
+    /// predecessors (only where the split evaluator prepares them).
+    pub(super) prepared: Option<(&'a PreparedSide, &'a [Predecessor])>,
 }
 
 /// The state of a sub-path while it is being traced.

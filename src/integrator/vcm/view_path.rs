@@ -149,6 +149,7 @@ impl<W: Weights> ViewVisitor for Estimate<'_, '_, W> {
         if state.path_length >= engine.settings.max_depth {
             return false;
         }
+        pass.weights.prepare_view(at, scratch);
         if at.bsdf.is_delta() {
             return true;
         }

@@ -36,9 +36,17 @@ pub(super) trait Weights: Sized + Sync {
     /// The photon of light vertex `r` of `chunk`.
     fn photon(&self, chunk: &LightChunk, r: VertexRef) -> Self::Photon;
 
-    /// Prepares what merges will read of the stored vertices of the sub-path `path`, just
-    /// traced into `chunk`.
-    fn prepare_photons(&self, _chunk: &mut LightChunk, _path: &LightPathInfo) {}
+    /// Prepares what merges, connections and light tracing will read of the light vertex just
+    /// stored in `chunk` (the last of its vertices), of the sub-path `path` whose source's
+    /// densities are at `source`. Called for each stored vertex in order along its sub-path,
+    /// `chunk.path_steps` restarted with the sub-path.
+    fn prepare_light_vertex(&self, _chunk: &mut LightChunk, _path: &LightPathInfo, _source: usize) {
+    }
+
+    /// Prepares what the techniques at view vertex `at` will read of its view sub-path, in
+    /// `scratch`. Called at every vertex of a view sub-path, in order and delta vertices
+    /// included (the preparation follows the sub-path), before the vertex's techniques.
+    fn prepare_view(&self, _at: &ViewVertex, _scratch: &mut Self::Scratch) {}
 
     /// The evaluator of an iteration of `engine` with constants `k`.
     fn for_pass(engine: &Vcm, k: &IterationConstants) -> Self;
