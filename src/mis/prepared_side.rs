@@ -113,9 +113,8 @@ pub struct Approach {
 /// once per sub-path ([`PathSteps`]) and read by each of its vertices' prepared sides.
 #[derive(Debug, Clone, Copy, Default)]
 struct VertexStep {
-    /// ρ_m = rev_a / own_a with the stored reverse density (every technique's but those
-    /// joined at x_{m+1}, whose own direction samples x_m), and 1 / own_a for those.
-    rho: f64,
+    /// 1 / own_a, and the stored reverse density (every technique's but those joined at
+    /// x_{m+1}, whose own direction samples x_m): ρ_m = rev_a / own_a is their product.
     inverse_own_a: f64,
     rev_a: f32,
     /// How often the connection keeping x_0 … x_{m−1} counts (0: no technique).
@@ -127,6 +126,32 @@ struct VertexStep {
     /// sampled at x_m (0 after a delta vertex), then the segment between them.
     step_in: f32,
     distance: f32,
+}
+
+impl VertexStep {
+    /// x_m's step of `path` under `rule`, its root scaled by `light_scale`.
+    fn of(path: &[SubPathDensities], m: usize, rule: &SideRule, light_scale: f32) -> VertexStep {
+        let x = &path[m];
+        let previous_delta = m >= 1 && path[m - 1].delta;
+        VertexStep {
+            inverse_own_a: 1.0 / x.own_a as f64,
+            rev_a: x.rev_a,
+            connection: rule.connection(m, x, previous_delta) as f32,
+            merges: rule.merges(m, x),
+            root: x.footprint.sqrt_area * light_scale,
+            step_in: VertexStep::step_in(path, m),
+            distance: x.distance_prev,
+        }
+    }
+
+    /// The footprint step into x_{m−1} sampled at x_m: known once x_m has scattered.
+    fn step_in(path: &[SubPathDensities], m: usize) -> f32 {
+        match m {
+            0 | 1 => 0.0,
+            _ if path[m].delta => 0.0,
+            _ => path[m - 1].rev_u,
+        }
+    }
 }
 
 /// A sub-path's [`VertexStep`]s, made as the sub-path is traced (the buffer is kept from one
@@ -148,8 +173,8 @@ impl PathSteps {
 
     /// The steps of x_0 … x_b of `path` (the sub-path traced so far, x_b its last vertex),
     /// completed by `rule`, its roots scaled by `light_scale` (1 / √p0; 1 for a view
-    /// sub-path). Only the steps not final at the last call are made again, so a sub-path
-    /// prepared at each of its vertices in turn costs each step about once.
+    /// sub-path). Each step is made once; the two read at the last call before their
+    /// sub-path went on (a reverse density and a footprint step) are read again.
     pub fn update(
         &mut self,
         path: &[SubPathDensities],
@@ -157,27 +182,16 @@ impl PathSteps {
         rule: &SideRule,
         light_scale: f32,
     ) {
-        let keep = self.complete.min(self.steps.len());
-        self.steps.truncate(keep);
-        self.steps.extend((keep..=b).map(|m| {
-            let x = &path[m];
-            let previous_delta = m >= 1 && path[m - 1].delta;
-            let step_in = match m {
-                0 | 1 => 0.0,
-                _ if x.delta => 0.0,
-                _ => path[m - 1].rev_u,
-            };
-            VertexStep {
-                rho: x.rev_a as f64 / x.own_a as f64,
-                inverse_own_a: 1.0 / x.own_a as f64,
-                rev_a: x.rev_a,
-                connection: rule.connection(m, x, previous_delta) as f32,
-                merges: rule.merges(m, x),
-                root: x.footprint.sqrt_area * light_scale,
-                step_in,
-                distance: x.distance_prev,
-            }
-        }));
+        self.steps.truncate(b + 1);
+        let made = self.steps.len();
+        for m in self.complete.min(made)..made {
+            let step = &mut self.steps[m];
+            step.rev_a = path[m].rev_a;
+            step.step_in = VertexStep::step_in(path, m);
+        }
+        for m in made..=b {
+            self.steps.push(VertexStep::of(path, m, rule, light_scale));
+        }
         // x_b has not scattered yet: x_{b−1}'s reverse density is the technique's.
         self.complete = b.saturating_sub(1);
     }
@@ -185,6 +199,9 @@ impl PathSteps {
 
 /// Eq. 10's count of a merge whose view and light footprints have roots `view_root` and
 /// `light_root` (p0 folded in), under `count` (the uniform count or OVCM without bands).
+/// Inlined: it is the inner step of every prepared side's sum, a few multiplications and one
+/// division, less than a call costs.
+#[inline(always)]
 fn merge_count(count: MergeCount, view_root: f32, light_root: f32) -> f64 {
     match count {
         MergeCount::Ovcm { reuse, .. } => match reuse.band_of_roots(view_root, light_root) {
@@ -253,7 +270,7 @@ impl PreparedSide {
                 let (distance_sum, step_sum) = sums;
                 store.push(Predecessor { root: x.root, distance_sum, step_sum, coefficient });
             }
-            ratio *= x.rho;
+            ratio *= x.rev_a as f64 * x.inverse_own_a;
             connections += x.connection as f64 * ratio;
             if m >= 2 {
                 sums = grow(x);
@@ -266,6 +283,9 @@ impl PreparedSide {
 
     /// This side's predecessors beyond the nearest, in `store`.
     pub fn predecessors<'s>(&self, store: &'s [Predecessor]) -> &'s [Predecessor] {
+        if self.len == 0 {
+            return &[]; // most sides: short sub-paths, no bounds to check
+        }
         let first = self.first as usize;
         store.get(first..first + self.len as usize).unwrap_or_default()
     }
