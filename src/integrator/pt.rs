@@ -4,7 +4,7 @@
 
 use super::{CameraSample, Integrator, IterationPass, IterationStart, RayCounts};
 use crate::embree::Ray;
-use crate::material::{Bsdf, TransportMode};
+use crate::material::{Bsdf, LocalBsdf, TransportMode};
 use crate::sampling::{russian_roulette, Sampler};
 use crate::scene::{Scene, SurfaceHit};
 use crate::spectrum::Rgb;
@@ -107,17 +107,18 @@ impl PathTracer {
             }
 
             let material = &scene.materials[surface.material as usize];
-            let bsdf = Bsdf::new(material, surface.shading_normal, surface.geometric_normal);
+            let bsdf =
+                Bsdf::new(material, surface.shading_normal, surface.geometric_normal).with_wo(wo);
 
             if !bsdf.is_delta() {
-                let direct = self.next_event(scene, &surface, &bsdf, wo, sampler, rays);
+                let direct = self.next_event(scene, &surface, &bsdf, sampler, rays);
                 if self.keeps(depth + 1) {
                     radiance += throughput * direct;
                 }
             }
 
             let u_lobe = sampler.next_f32();
-            let Some(sample) = bsdf.sample(wo, u_lobe, sampler.next_2d(), TransportMode::Radiance)
+            let Some(sample) = bsdf.sample(u_lobe, sampler.next_2d(), TransportMode::Radiance)
             else {
                 break;
             };
@@ -151,8 +152,7 @@ impl PathTracer {
         &self,
         scene: &Scene,
         surface: &SurfaceHit,
-        bsdf: &Bsdf,
-        wo: glam::Vec3,
+        bsdf: &LocalBsdf,
         sampler: &mut Sampler,
         rays: &mut RayCounts,
     ) -> Rgb {
@@ -167,7 +167,7 @@ impl PathTracer {
         if sample.arriving == Rgb::ZERO || sample.pdf_w <= 0.0 {
             return Rgb::ZERO;
         }
-        let eval = bsdf.eval(wo, sample.wi, TransportMode::Radiance);
+        let eval = bsdf.eval(sample.wi, TransportMode::Radiance);
         if eval.f == Rgb::ZERO {
             return Rgb::ZERO;
         }

@@ -121,10 +121,7 @@ impl<'a> Bsdf<'a> {
 
     /// `f(wo, wi)` and both densities; zero for delta-only materials.
     pub fn eval(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> BsdfEval {
-        let Some(lobe) = &self.reflection else { return BsdfEval::ZERO };
-        let Some((wo_l, wi_l)) = self.reflection_pair(wo, wi) else { return BsdfEval::ZERO };
-        let e = lobe.eval(wo_l, wi_l);
-        BsdfEval { f: e.f * self.adjoint_factor(wo, wi, mode), ..e }
+        self.eval_from(&self.outgoing(wo), wi, mode)
     }
 
     /// `(pdf_w_fwd, pdf_w_rev)` of [`Bsdf::eval`], without computing `f`. The densities do not
@@ -132,10 +129,17 @@ impl<'a> Bsdf<'a> {
     pub fn pdf(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> (f32, f32) {
         let _ = mode;
         let Some(lobe) = &self.reflection else { return (0.0, 0.0) };
-        match self.reflection_pair(wo, wi) {
-            Some((wo_l, wi_l)) => lobe.pdf(wo_l, wi_l),
+        let wo = self.outgoing(wo);
+        match self.reflection_wi(&wo, wi) {
+            Some((wi_l, _)) => lobe.pdf(wo.up, wi_l),
             None => (0.0, 0.0),
         }
+    }
+
+    /// This BSDF seen from `wo`, for a vertex that evaluates many `wi` from one `wo`
+    /// (connections, merges): `wo`'s side and local direction are found once.
+    pub fn with_wo(self, wo: Vec3) -> LocalBsdf<'a> {
+        LocalBsdf { wo: self.outgoing(wo), bsdf: self }
     }
 
     /// Samples `wi` given `wo`: `u_lobe` picks the lobe, `u` the direction within it.
@@ -146,17 +150,105 @@ impl<'a> Bsdf<'a> {
         u: Vec2,
         mode: TransportMode,
     ) -> Option<BsdfSample> {
-        let cos_go = wo.dot(self.geometric_normal);
+        self.sample_from(&self.outgoing(wo), u_lobe, u, mode)
+    }
+
+    /// A rough reflectance (per channel, ≤ 1 for energy-conserving parameters) for Russian
+    /// roulette and lobe selection by callers: the models' nominal albedos, not the exact
+    /// directional albedo.
+    pub fn albedo_hint(&self) -> Rgb {
+        match *self.material {
+            Material::Diffuse { albedo } => albedo,
+            Material::Glossy { diffuse, specular, .. } => diffuse + specular,
+            Material::RoughConductor { reflectance, .. } => reflectance,
+            Material::Mirror { reflectance } => reflectance,
+            Material::Dielectric { tint, .. } => tint,
+        }
+    }
+}
+
+/// A BSDF with its outgoing direction `wo` fixed ([`Bsdf::with_wo`]), `wo`'s side and local
+/// direction found once: what `eval` costs beyond it is `wi`'s own transform and the lobe.
+#[derive(Debug, Clone, Copy)]
+pub struct LocalBsdf<'a> {
+    bsdf: Bsdf<'a>,
+    wo: Outgoing,
+}
+
+impl LocalBsdf<'_> {
+    /// See [`Bsdf::is_delta`].
+    pub fn is_delta(&self) -> bool {
+        self.bsdf.is_delta()
+    }
+
+    /// `f(wo, wi)` and both densities; zero for delta-only materials.
+    pub fn eval(&self, wi: Vec3, mode: TransportMode) -> BsdfEval {
+        self.bsdf.eval_from(&self.wo, wi, mode)
+    }
+
+    /// Samples `wi`: `u_lobe` picks the lobe, `u` the direction within it.
+    pub fn sample(&self, u_lobe: f32, u: Vec2, mode: TransportMode) -> Option<BsdfSample> {
+        self.bsdf.sample_from(&self.wo, u_lobe, u, mode)
+    }
+}
+
+/// What a BSDF's evaluations from one `wo` share.
+#[derive(Debug, Clone, Copy)]
+struct Outgoing {
+    /// `wo · n_g`.
+    cos_go: f32,
+    /// `wo` in the shading frame, mirrored above it (`flip`) if it is below: the reflection
+    /// lobes are two-sided.
+    up: Vec3,
+    flip: bool,
+}
+
+impl Outgoing {
+    /// `wo` in the shading frame, not mirrored.
+    fn unmirrored(&self) -> Vec3 {
+        if self.flip {
+            flip_z(self.up)
+        } else {
+            self.up
+        }
+    }
+}
+
+impl Bsdf<'_> {
+    fn outgoing(&self, wo: Vec3) -> Outgoing {
+        let wo_l = self.shading.to_local(wo);
+        let flip = wo_l.z < 0.0;
+        Outgoing {
+            cos_go: wo.dot(self.geometric_normal),
+            up: if flip { flip_z(wo_l) } else { wo_l },
+            flip,
+        }
+    }
+
+    #[inline]
+    fn eval_from(&self, wo: &Outgoing, wi: Vec3, mode: TransportMode) -> BsdfEval {
+        let Some(lobe) = &self.reflection else { return BsdfEval::ZERO };
+        let Some((wi_l, cos_gi)) = self.reflection_wi(wo, wi) else { return BsdfEval::ZERO };
+        let e = lobe.eval(wo.up, wi_l);
+        BsdfEval { f: e.f * adjoint_factor(wo.up.z, wo.cos_go, wi_l.z, cos_gi, mode), ..e }
+    }
+
+    fn sample_from(
+        &self,
+        wo: &Outgoing,
+        u_lobe: f32,
+        u: Vec2,
+        mode: TransportMode,
+    ) -> Option<BsdfSample> {
+        let cos_go = wo.cos_go;
         if cos_go == 0.0 || !cos_go.is_finite() {
             return None;
         }
-        let wo_l = self.shading.to_local(wo);
         let (wi_l, f, pdf_w_fwd, pdf_w_rev, delta, transmission, radiance_scale) =
             match &self.reflection {
                 Some(lobe) => {
                     // Two-sided: sample with wo mirrored above the shading frame, mirror back.
-                    let flip = wo_l.z < 0.0;
-                    let wo_up = if flip { flip_z(wo_l) } else { wo_l };
+                    let wo_up = wo.up;
                     if wo_up.z <= 0.0 {
                         return None;
                     }
@@ -167,10 +259,11 @@ impl<'a> Bsdf<'a> {
                     if e.pdf_w_fwd.is_nan() || e.pdf_w_fwd <= 0.0 {
                         return None;
                     }
-                    let wi_l = if flip { flip_z(wi_up) } else { wi_up };
+                    let wi_l = if wo.flip { flip_z(wi_up) } else { wi_up };
                     (wi_l, e.f, e.pdf_w_fwd, e.pdf_w_rev, false, false, 1.0)
                 }
                 None => {
+                    let wo_l = wo.unmirrored();
                     let s = match *self.material {
                         Material::Mirror { reflectance } => mirror::sample(reflectance, wo_l),
                         Material::Dielectric { ior, tint } => {
@@ -188,56 +281,41 @@ impl<'a> Bsdf<'a> {
         if cos_gi == 0.0 || same_side == transmission {
             return None;
         }
-        let f = f * self.adjoint_factor(wo, wi, mode);
+        let f = f * adjoint_factor(wo.up.z, cos_go, wi.dot(self.shading.n), cos_gi, mode);
         Some(BsdfSample { wi, f, pdf_w_fwd, pdf_w_rev, delta, radiance_scale })
     }
 
-    /// A rough reflectance (per channel, ≤ 1 for energy-conserving parameters) for Russian
-    /// roulette and lobe selection by callers: the models' nominal albedos, not the exact
-    /// directional albedo.
-    pub fn albedo_hint(&self) -> Rgb {
-        match *self.material {
-            Material::Diffuse { albedo } => albedo,
-            Material::Glossy { diffuse, specular, .. } => diffuse + specular,
-            Material::RoughConductor { reflectance, .. } => reflectance,
-            Material::Mirror { reflectance } => reflectance,
-            Material::Dielectric { tint, .. } => tint,
-        }
-    }
-
-    /// Local directions of a reflection pair, mirrored so that `wo` is above the shading
-    /// frame; `None` unless both are strictly on the same side of the geometric normal and of
-    /// the shading normal.
+    /// `wi` in the local frame (mirrored with `wo`) and `wi · n_g`; `None` unless `wo` and
+    /// `wi` are strictly on the same side of the geometric normal and of the shading normal.
     #[inline]
-    fn reflection_pair(&self, wo: Vec3, wi: Vec3) -> Option<(Vec3, Vec3)> {
-        let cos_go = wo.dot(self.geometric_normal);
-        let cos_gi = wi.dot(self.geometric_normal);
+    fn reflection_wi(&self, wo: &Outgoing, wi: Vec3) -> Option<(Vec3, f32)> {
+        let (cos_go, cos_gi) = (wo.cos_go, wi.dot(self.geometric_normal));
         if cos_go == 0.0 || cos_gi == 0.0 || (cos_go > 0.0) != (cos_gi > 0.0) {
             return None;
         }
-        let (mut wo_l, mut wi_l) = (self.shading.to_local(wo), self.shading.to_local(wi));
-        if wo_l.z < 0.0 {
-            (wo_l, wi_l) = (flip_z(wo_l), flip_z(wi_l));
-        }
-        (wo_l.z > 0.0 && wi_l.z > 0.0).then_some((wo_l, wi_l))
+        let wi_l = self.shading.to_local(wi);
+        let wi_l = if wo.flip { flip_z(wi_l) } else { wi_l };
+        (wo.up.z > 0.0 && wi_l.z > 0.0).then_some((wi_l, cos_gi))
     }
+}
 
-    /// Veach's shading-normal correction for adjoint transport (Veach 1997 §5.3): with shading
-    /// normals the BSDF actually applied to radiance is `f_s(wo, wi) |wi·n_s| / |wi·n_g|`, and
-    /// importance must use its adjoint, `f_s(wi, wo) |wo·n_s| / |wo·n_g|`. Divided by the
-    /// `|wi·n_s|` the walk multiplies by, and with `f_s` reciprocal, that is `f_s` times
-    /// `|wo·n_s||wi·n_g| / (|wo·n_g||wi·n_s|)`; 1 in radiance mode.
-    fn adjoint_factor(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> f32 {
-        match mode {
-            TransportMode::Radiance => 1.0,
-            TransportMode::Importance => {
-                let (n_s, n_g) = (self.shading.n, self.geometric_normal);
-                let den = wo.dot(n_g).abs() * wi.dot(n_s).abs();
-                if den > 0.0 {
-                    wo.dot(n_s).abs() * wi.dot(n_g).abs() / den
-                } else {
-                    0.0
-                }
+/// Veach's shading-normal correction for adjoint transport (Veach 1997 §5.3), from the
+/// cosines of `wo` and `wi` with the shading (`s`) and geometric (`g`) normals (their signs
+/// do not matter: a frame mirrored for a two-sided lobe gives the same factor): with shading
+/// normals the BSDF actually applied to radiance is `f_s(wo, wi) |wi·n_s| / |wi·n_g|`, and
+/// importance must use its adjoint, `f_s(wi, wo) |wo·n_s| / |wo·n_g|`. Divided by the
+/// `|wi·n_s|` the walk multiplies by, and with `f_s` reciprocal, that is `f_s` times
+/// `|wo·n_s||wi·n_g| / (|wo·n_g||wi·n_s|)`; 1 in radiance mode.
+#[inline]
+fn adjoint_factor(cos_so: f32, cos_go: f32, cos_si: f32, cos_gi: f32, mode: TransportMode) -> f32 {
+    match mode {
+        TransportMode::Radiance => 1.0,
+        TransportMode::Importance => {
+            let den = cos_go.abs() * cos_si.abs();
+            if den > 0.0 {
+                cos_so.abs() * cos_gi.abs() / den
+            } else {
+                0.0
             }
         }
     }

@@ -8,7 +8,7 @@ use super::{is_positive, RayCounts, VcmPass, LIGHT_CHUNK};
 use crate::embree::Ray;
 use crate::footprint::Footprint;
 use crate::light::Light;
-use crate::material::{Bsdf, TransportMode};
+use crate::material::{Bsdf, LocalBsdf, TransportMode};
 use crate::mis::photon_side::{PathSteps, PhotonSide, Predecessor};
 use crate::mis::vcm_sums::PartialSums;
 use crate::sampling::Sampler;
@@ -213,7 +213,7 @@ impl<W: Weights> VcmPass<'_, W> {
             state.sums.after_hit(per_area.then_some(hit.distance), cos_fix);
 
             let material = &self.scene.materials[hit.material as usize];
-            let bsdf = Bsdf::new(material, hit.shading_normal, hit.geometric_normal);
+            let bsdf = Bsdf::new(material, hit.shading_normal, hit.geometric_normal).with_wo(wo);
             let vertex = LightVertex {
                 position: hit.point,
                 shading_normal: hit.shading_normal,
@@ -259,7 +259,7 @@ impl<W: Weights> VcmPass<'_, W> {
                 break;
             }
             let Some((next, rev_w)) =
-                self.scatter(&bsdf, &hit, wo, &mut state, TransportMode::Importance, sampler)
+                self.scatter(&bsdf, &hit, &mut state, TransportMode::Importance, sampler)
             else {
                 break;
             };
@@ -308,12 +308,12 @@ impl<W: Weights> VcmPass<'_, W> {
         v: &LightVertex,
         path: &[SubPathDensities],
         info: &LightPathInfo,
-        bsdf: &Bsdf,
+        bsdf: &LocalBsdf,
         out: Splats,
         scratch: &mut W::Scratch,
     ) {
         let to_camera = (self.camera.position - v.position).normalize_or_zero();
-        let eval = bsdf.eval(v.wo, to_camera, TransportMode::Importance);
+        let eval = bsdf.eval(to_camera, TransportMode::Importance);
         if eval.f == Rgb::ZERO {
             return;
         }

@@ -33,7 +33,7 @@ use super::{
 };
 use crate::camera::Camera;
 use crate::embree::Ray;
-use crate::material::{Bsdf, TransportMode};
+use crate::material::{Bsdf, LocalBsdf, TransportMode};
 use crate::mis::full_path::TechniqueSet;
 use crate::mis::reuse::{Evaluator, IterationReuse, ReuseRule};
 use crate::mis::vcm_sums::VcmWeights;
@@ -537,8 +537,9 @@ impl<W: Weights> VcmPass<'_, W> {
             && settings.path_length.is_none_or(|length| s + t == length + 1)
     }
 
-    fn light_bsdf(&self, v: &LightVertex) -> Bsdf<'_> {
-        Bsdf::new(&self.scene.materials[v.material as usize], v.shading_normal, v.geometric_normal)
+    fn light_bsdf(&self, v: &LightVertex) -> LocalBsdf<'_> {
+        let material = &self.scene.materials[v.material as usize];
+        Bsdf::new(material, v.shading_normal, v.geometric_normal).with_wo(v.wo)
     }
 
     /// Samples the next direction and updates the partial sums [tech. rep. (34)-(36)];
@@ -546,15 +547,14 @@ impl<W: Weights> VcmPass<'_, W> {
     /// to the predecessor), or `None` when the path ends.
     fn scatter(
         &self,
-        bsdf: &Bsdf,
+        bsdf: &LocalBsdf,
         hit: &SurfaceHit,
-        wo: Vec3,
         state: &mut SubPath,
         mode: TransportMode,
         sampler: &mut Sampler,
     ) -> Option<(Ray, f32)> {
         let u_lobe = sampler.next_f32();
-        let sample = bsdf.sample(wo, u_lobe, sampler.next_2d(), mode)?;
+        let sample = bsdf.sample(u_lobe, sampler.next_2d(), mode)?;
         if !is_positive(sample.pdf_w_fwd) {
             return None;
         }

@@ -41,7 +41,7 @@ impl<W: Weights> VcmPass<'_, W> {
     /// full path `scratch` assembles.
     fn probe_reuse(&self, at: &ViewVertex, photon: VertexRef, scratch: &mut GeneralPath) -> f32 {
         let photon = self.probe_photon(photon);
-        let eval = at.bsdf.eval(at.wo, photon.vertex.wo, TransportMode::Radiance);
+        let eval = at.bsdf.eval(photon.vertex.wo, TransportMode::Radiance);
         scratch.merge(at.view, photon.path, photon.info, eval.pdf_w_fwd, eval.pdf_w_rev);
         scratch.reuse_factors(&self.k.reuse);
         (scratch.reuse[at.view.len() - 1] / f64::from(self.k.light_path_count)) as f32
@@ -117,7 +117,7 @@ impl<W: Weights> ViewVisitor for Probe<'_, '_, W> {
             if photon.path_length + state.path_length > max_depth {
                 return;
             }
-            let eval = at.bsdf.eval(at.wo, photon.wo, TransportMode::Radiance);
+            let eval = at.bsdf.eval(photon.wo, TransportMode::Radiance);
             if eval.f == Rgb::ZERO {
                 return;
             }

@@ -84,7 +84,7 @@ impl<W: Weights> VcmPass<'_, W> {
         if ls.arriving == Rgb::ZERO || !is_positive(ls.pdf_w) {
             return Rgb::ZERO;
         }
-        let eval = at.bsdf.eval(at.wo, ls.wi, TransportMode::Radiance);
+        let eval = at.bsdf.eval(ls.wi, TransportMode::Radiance);
         if eval.f == Rgb::ZERO {
             return Rgb::ZERO;
         }
@@ -136,11 +136,11 @@ impl<W: Weights> VcmPass<'_, W> {
             }
             let distance = d2.sqrt();
             let dir = to_light / distance;
-            let camera_eval = at.bsdf.eval(at.wo, dir, TransportMode::Radiance);
+            let camera_eval = at.bsdf.eval(dir, TransportMode::Radiance);
             if camera_eval.f == Rgb::ZERO {
                 continue;
             }
-            let light_eval = self.light_bsdf(v).eval(v.wo, -dir, TransportMode::Importance);
+            let light_eval = self.light_bsdf(v).eval(-dir, TransportMode::Importance);
             if light_eval.f == Rgb::ZERO {
                 continue;
             }
@@ -200,7 +200,7 @@ impl<W: Weights> VcmPass<'_, W> {
                 {
                     return;
                 }
-                let eval = at.bsdf.eval(at.wo, v.wo, TransportMode::Radiance);
+                let eval = at.bsdf.eval(v.wo, TransportMode::Radiance);
                 if eval.f == Rgb::ZERO {
                     return;
                 }

@@ -5,7 +5,7 @@ use super::vertex::{SubPath, SubPathDensities};
 use super::weights::Weights;
 use super::{is_positive, CameraSample, RayCounts, VcmPass};
 use crate::embree::Ray;
-use crate::material::{Bsdf, TransportMode};
+use crate::material::{Bsdf, LocalBsdf, TransportMode};
 use crate::mis::vcm_sums::PartialSums;
 use crate::sampling::Sampler;
 use crate::scene::SurfaceHit;
@@ -56,14 +56,15 @@ impl<W: Weights> VcmPass<'_, W> {
             }
             state.sums.after_hit(Some(surface.distance), cos_fix);
             let material = &self.scene.materials[surface.material as usize];
-            let bsdf = Bsdf::new(material, surface.shading_normal, surface.geometric_normal);
+            let bsdf =
+                Bsdf::new(material, surface.shading_normal, surface.geometric_normal).with_wo(wo);
             recorder.view_vertex(view, || self.view_densities(&state, &surface, cos_fix, &bsdf));
             let at = ViewVertex { state: &state, surface: &surface, bsdf: &bsdf, wo, view };
             if !visitor.vertex(&at, sampler, rays) || state.path_length >= max_depth {
                 return;
             }
             let Some((next, rev_w)) =
-                self.scatter(&bsdf, &surface, wo, &mut state, TransportMode::Radiance, sampler)
+                self.scatter(&bsdf, &surface, &mut state, TransportMode::Radiance, sampler)
             else {
                 return;
             };
@@ -100,7 +101,7 @@ impl<W: Weights> VcmPass<'_, W> {
         state: &SubPath,
         surface: &SurfaceHit,
         cos_fix: f32,
-        bsdf: &Bsdf,
+        bsdf: &LocalBsdf,
     ) -> SubPathDensities {
         SubPathDensities {
             own_w: state.pending_pdf_w,
@@ -180,7 +181,7 @@ impl<W: Weights> ViewVisitor for Estimate<'_, '_, W> {
 pub(super) struct ViewVertex<'v> {
     pub(super) state: &'v SubPath,
     pub(super) surface: &'v SurfaceHit,
-    pub(super) bsdf: &'v Bsdf<'v>,
+    pub(super) bsdf: &'v LocalBsdf<'v>,
     pub(super) wo: Vec3,
     /// The view sub-path's densities x_0 … (this vertex), as the evaluator's recorder keeps
     /// them (empty with the partial sums).
