@@ -2,7 +2,7 @@
 //! (t = 1), connections to the pixel's light sub-path, and merges with nearby photons.
 
 use super::shadow_batch::ShadowBatch;
-use super::vertex::SubPath;
+use super::vertex::{LightBsdfs, SubPath};
 use super::view_path::ViewVertex;
 use super::weights::{EmitterHit, EnvironmentHit, Link, MergeSample, NextEvent, Weights};
 use super::Photon;
@@ -109,10 +109,11 @@ impl<W: Weights> VcmPass<'_, W> {
     }
 
     /// Connections to the vertices of this pixel's light sub-path [tech. rep. (40)-(41)].
-    pub(super) fn connect(
-        &self,
+    pub(super) fn connect<'s>(
+        &'s self,
         at: &ViewVertex,
         light_path: usize,
+        light_bsdfs: &mut LightBsdfs<'s>,
         rays: &mut RayCounts,
         scratch: &mut W::Scratch,
     ) -> Rgb {
@@ -121,7 +122,7 @@ impl<W: Weights> VcmPass<'_, W> {
         let path = &chunk.vertices[info.start as usize..info.end as usize];
         let mut sum = Rgb::ZERO;
         let mut batch = self.engine.settings.connection_packets.then(ShadowBatch::default);
-        for v in path {
+        for (i, v) in path.iter().enumerate() {
             // Vertices are stored in order of path length.
             if v.path_length + 1 + state.path_length > self.engine.settings.max_depth {
                 break;
@@ -140,7 +141,7 @@ impl<W: Weights> VcmPass<'_, W> {
             if camera_eval.f == Rgb::ZERO {
                 continue;
             }
-            let light_eval = self.light_bsdf(v).eval(-dir, TransportMode::Importance);
+            let light_eval = light_bsdfs.eval(i, -dir, || self.light_bsdf(v));
             if light_eval.f == Rgb::ZERO {
                 continue;
             }

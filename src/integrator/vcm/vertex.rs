@@ -1,6 +1,7 @@
 //! The records of sub-path vertices: the densities the general evaluator walks, the stored
 //! light vertices, and the state of a sub-path while it is traced.
 
+use crate::material::{BsdfEval, LocalBsdf, TransportMode};
 pub use crate::mis::sub_path::SubPathDensities;
 use crate::mis::vcm_sums::PartialSums;
 use crate::photon::Positioned;
@@ -55,6 +56,34 @@ impl LightVertex {
     /// Whether connections and merges can use this vertex.
     pub(super) fn connectable(&self) -> bool {
         self.path_length > 0 && !self.delta
+    }
+}
+
+/// The BSDFs of the light sub-path a camera sample connects to, each set up the first time a
+/// connection needs it: every vertex of the view sub-path connects to the same light
+/// vertices, and would otherwise rebuild their frames and lobes for each connection. Enough
+/// for every vertex that can connect at the default maximum depth (10); the rest are set up
+/// per connection.
+pub(super) struct LightBsdfs<'a>([Option<LocalBsdf<'a>>; 8]);
+
+impl<'a> LightBsdfs<'a> {
+    pub(super) fn new() -> LightBsdfs<'a> {
+        LightBsdfs([None; 8])
+    }
+
+    /// The importance BSDF of the path's `index`-th stored vertex towards `wi`; `bsdf` sets
+    /// it up.
+    pub(super) fn eval(
+        &mut self,
+        index: usize,
+        wi: Vec3,
+        bsdf: impl FnOnce() -> LocalBsdf<'a>,
+    ) -> BsdfEval {
+        let mode = TransportMode::Importance;
+        match self.0.get_mut(index) {
+            Some(slot) => slot.get_or_insert_with(bsdf).eval(wi, mode),
+            None => bsdf().eval(wi, mode),
+        }
     }
 }
 

@@ -1,7 +1,7 @@
 //! View sub-paths: the walk from the camera that evaluates every technique at each vertex.
 
 use super::record::SubPathRecorder;
-use super::vertex::{SubPath, SubPathDensities};
+use super::vertex::{LightBsdfs, SubPath, SubPathDensities};
 use super::weights::Weights;
 use super::{is_positive, CameraSample, RayCounts, VcmPass};
 use crate::embree::Ray;
@@ -87,7 +87,9 @@ impl<W: Weights> VcmPass<'_, W> {
         // The evaluator's buffers stay with the thread (no allocation per path).
         W::with_buffers(|view, scratch| {
             let light_path = pixel % self.light_paths().max(1);
-            let mut estimate = Estimate { pass: self, light_path, color: Rgb::ZERO, scratch };
+            let light_bsdfs = LightBsdfs::new();
+            let mut estimate =
+                Estimate { pass: self, light_path, light_bsdfs, color: Rgb::ZERO, scratch };
             let recorder = self.weights.recorder();
             self.walk_view_path(camera_ray, sampler, rays, (view, recorder), &mut estimate);
             estimate.color
@@ -134,6 +136,7 @@ struct Estimate<'p, 'a, W: Weights> {
     pass: &'p VcmPass<'a, W>,
     /// The light sub-path this pixel connects to.
     light_path: usize,
+    light_bsdfs: LightBsdfs<'p>,
     color: Rgb,
     /// The evaluator's scratch memory.
     scratch: &'p mut W::Scratch,
@@ -158,7 +161,8 @@ impl<W: Weights> ViewVisitor for Estimate<'_, '_, W> {
             if pass.keeps(s, 1) {
                 self.color += state.throughput * direct;
             }
-            self.color += state.throughput * pass.connect(at, self.light_path, rays, scratch);
+            self.color += state.throughput
+                * pass.connect(at, self.light_path, &mut self.light_bsdfs, rays, scratch);
         }
         if engine.use_vm && engine.settings.technique.is_none() {
             self.color += state.throughput * pass.merge(at, scratch);
