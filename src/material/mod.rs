@@ -136,8 +136,9 @@ impl<'a> Bsdf<'a> {
         }
     }
 
-    /// This BSDF seen from `wo`, for a vertex that evaluates many `wi` from one `wo`
-    /// (connections, merges): `wo`'s side and local direction are found once.
+    /// This BSDF seen from `wo`, what a path vertex hands its techniques: next-event
+    /// estimation, every connection and merge, and the sampling of the next direction all
+    /// start from the same `wo`, whose side and local direction are then found once.
     pub fn with_wo(self, wo: Vec3) -> LocalBsdf<'a> {
         LocalBsdf { wo: self.outgoing(wo), bsdf: self }
     }
