@@ -2,7 +2,7 @@
 //! (t = 1), connections to the pixel's light sub-path, and merges with nearby photons.
 
 use super::shadow_batch::ShadowBatch;
-use super::vertex::SubPath;
+use super::vertex::{LightBsdfs, SubPath};
 use super::view_path::ViewVertex;
 use super::weights::{EmitterHit, EnvironmentHit, Link, MergeSample, NextEvent, Weights};
 use super::Photon;
@@ -84,7 +84,7 @@ impl<W: Weights> VcmPass<'_, W> {
         if ls.arriving == Rgb::ZERO || !is_positive(ls.pdf_w) {
             return Rgb::ZERO;
         }
-        let eval = at.bsdf.eval(at.wo, ls.wi, TransportMode::Radiance);
+        let eval = at.bsdf.eval(ls.wi, TransportMode::Radiance);
         if eval.f == Rgb::ZERO {
             return Rgb::ZERO;
         }
@@ -109,10 +109,11 @@ impl<W: Weights> VcmPass<'_, W> {
     }
 
     /// Connections to the vertices of this pixel's light sub-path [tech. rep. (40)-(41)].
-    pub(super) fn connect(
-        &self,
+    pub(super) fn connect<'s>(
+        &'s self,
         at: &ViewVertex,
         light_path: usize,
+        light_bsdfs: &mut LightBsdfs<'s>,
         rays: &mut RayCounts,
         scratch: &mut W::Scratch,
     ) -> Rgb {
@@ -121,7 +122,7 @@ impl<W: Weights> VcmPass<'_, W> {
         let path = &chunk.vertices[info.start as usize..info.end as usize];
         let mut sum = Rgb::ZERO;
         let mut batch = self.engine.settings.connection_packets.then(ShadowBatch::default);
-        for (index, v) in (info.start as usize..).zip(path) {
+        for (i, v) in path.iter().enumerate() {
             // Vertices are stored in order of path length.
             if v.path_length + 1 + state.path_length > self.engine.settings.max_depth {
                 break;
@@ -136,11 +137,11 @@ impl<W: Weights> VcmPass<'_, W> {
             }
             let distance = d2.sqrt();
             let dir = to_light / distance;
-            let camera_eval = at.bsdf.eval(at.wo, dir, TransportMode::Radiance);
+            let camera_eval = at.bsdf.eval(dir, TransportMode::Radiance);
             if camera_eval.f == Rgb::ZERO {
                 continue;
             }
-            let light_eval = self.light_bsdf(v).eval(v.wo, -dir, TransportMode::Importance);
+            let light_eval = light_bsdfs.eval(i, -dir, || self.light_bsdf(v));
             if light_eval.f == Rgb::ZERO {
                 continue;
             }
@@ -161,7 +162,7 @@ impl<W: Weights> VcmPass<'_, W> {
                 continue;
             }
             let link = Link {
-                joined: chunk.end(info, index),
+                joined: chunk.end(info, info.start as usize + i),
                 distance,
                 camera_fwd_w: camera_eval.pdf_w_fwd,
                 camera_fwd_a: camera_pdf_a,
@@ -200,7 +201,7 @@ impl<W: Weights> VcmPass<'_, W> {
                 {
                     return;
                 }
-                let eval = at.bsdf.eval(at.wo, v.wo, TransportMode::Radiance);
+                let eval = at.bsdf.eval(v.wo, TransportMode::Radiance);
                 if eval.f == Rgb::ZERO {
                     return;
                 }

@@ -1,11 +1,11 @@
 //! View sub-paths: the walk from the camera that evaluates every technique at each vertex.
 
 use super::record::SubPathRecorder;
-use super::vertex::{SubPath, SubPathDensities};
+use super::vertex::{LightBsdfs, SubPath, SubPathDensities};
 use super::weights::Weights;
 use super::{is_positive, CameraSample, RayCounts, VcmPass};
 use crate::embree::Ray;
-use crate::material::{Bsdf, TransportMode};
+use crate::material::{Bsdf, LocalBsdf, TransportMode};
 use crate::mis::vcm_sums::PartialSums;
 use crate::sampling::Sampler;
 use crate::scene::SurfaceHit;
@@ -56,14 +56,15 @@ impl<W: Weights> VcmPass<'_, W> {
             }
             state.sums.after_hit(Some(surface.distance), cos_fix);
             let material = &self.scene.materials[surface.material as usize];
-            let bsdf = Bsdf::new(material, surface.shading_normal, surface.geometric_normal);
+            let bsdf =
+                Bsdf::new(material, surface.shading_normal, surface.geometric_normal).with_wo(wo);
             recorder.view_vertex(view, || self.view_densities(&state, &surface, cos_fix, &bsdf));
             let at = ViewVertex { state: &state, surface: &surface, bsdf: &bsdf, wo, view };
             if !visitor.vertex(&at, sampler, rays) || state.path_length >= max_depth {
                 return;
             }
             let Some((next, rev_w)) =
-                self.scatter(&bsdf, &surface, wo, &mut state, TransportMode::Radiance, sampler)
+                self.scatter(&bsdf, &surface, &mut state, TransportMode::Radiance, sampler)
             else {
                 return;
             };
@@ -86,7 +87,9 @@ impl<W: Weights> VcmPass<'_, W> {
         // The evaluator's buffers stay with the thread (no allocation per path).
         W::with_buffers(|view, scratch| {
             let light_path = pixel % self.light_paths().max(1);
-            let mut estimate = Estimate { pass: self, light_path, color: Rgb::ZERO, scratch };
+            let light_bsdfs = LightBsdfs::new();
+            let mut estimate =
+                Estimate { pass: self, light_path, light_bsdfs, color: Rgb::ZERO, scratch };
             let recorder = self.weights.recorder();
             self.walk_view_path(camera_ray, sampler, rays, (view, recorder), &mut estimate);
             estimate.color
@@ -100,7 +103,7 @@ impl<W: Weights> VcmPass<'_, W> {
         state: &SubPath,
         surface: &SurfaceHit,
         cos_fix: f32,
-        bsdf: &Bsdf,
+        bsdf: &LocalBsdf,
     ) -> SubPathDensities {
         SubPathDensities {
             own_w: state.pending_pdf_w,
@@ -133,6 +136,7 @@ struct Estimate<'p, 'a, W: Weights> {
     pass: &'p VcmPass<'a, W>,
     /// The light sub-path this pixel connects to.
     light_path: usize,
+    light_bsdfs: LightBsdfs<'p>,
     color: Rgb,
     /// The evaluator's scratch memory.
     scratch: &'p mut W::Scratch,
@@ -158,7 +162,8 @@ impl<W: Weights> ViewVisitor for Estimate<'_, '_, W> {
             if pass.keeps(s, 1) {
                 self.color += state.throughput * direct;
             }
-            self.color += state.throughput * pass.connect(at, self.light_path, rays, scratch);
+            self.color += state.throughput
+                * pass.connect(at, self.light_path, &mut self.light_bsdfs, rays, scratch);
         }
         if engine.use_vm && engine.settings.technique.is_none() {
             self.color += state.throughput * pass.merge(at, scratch);
@@ -181,7 +186,7 @@ impl<W: Weights> ViewVisitor for Estimate<'_, '_, W> {
 pub(super) struct ViewVertex<'v> {
     pub(super) state: &'v SubPath,
     pub(super) surface: &'v SurfaceHit,
-    pub(super) bsdf: &'v Bsdf<'v>,
+    pub(super) bsdf: &'v LocalBsdf<'v>,
     pub(super) wo: Vec3,
     /// The view sub-path's densities x_0 … (this vertex), as the evaluator's recorder keeps
     /// them (empty with the partial sums).
