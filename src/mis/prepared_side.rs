@@ -300,6 +300,11 @@ impl PreparedSide {
         merge_area: f64,
         count: MergeCount,
     ) -> f64 {
+        if self.nearest_coefficient == 0.0 && self.len == 0 {
+            // Nothing behind can merge (a vertex one bounce from its source or the pinhole):
+            // no footprint to grow.
+            return approach.rev_w as f64 * self.connections as f64;
+        }
         let rest = self.predecessors(store);
         let merges = match count {
             MergeCount::Ovcm { epsilon, .. } => {
