@@ -136,10 +136,10 @@ impl ReuseRule {
         }
     }
 
-    /// Whether the split evaluator reads a merge's light side from a record prepared with the
-    /// photon (`crate::mis::photon_side`) under this rule: the uniform count and OVCM without
-    /// bands; VCM*'s counts and the bands' early exit need the light walk.
-    pub fn prepares_light_sides(self) -> bool {
+    /// Whether the split evaluator reads its sides from records prepared once per vertex
+    /// (`crate::mis::prepared_side`) under this rule: the uniform count and OVCM without
+    /// bands; VCM*'s counts and the bands' early exit need the walks.
+    pub fn prepares_sides(self) -> bool {
         match self {
             ReuseRule::Uniform => true,
             ReuseRule::Footprint { delta, .. } => delta <= 0.0,

@@ -104,7 +104,7 @@ impl Weighting {
     /// (D − 1)(D − 2) / 2 a sub-path.
     pub fn merge_record_bytes(&self, max_depth: u32) -> u64 {
         use crate::mis::prepared_side::{Predecessor, PreparedSide};
-        if self.evaluator != Evaluator::Split || !self.rule.prepares_light_sides() {
+        if self.evaluator != Evaluator::Split || !self.rule.prepares_sides() {
             return 0;
         }
         let depth = u64::from(max_depth);

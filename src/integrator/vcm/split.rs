@@ -215,7 +215,7 @@ impl SplitWeights {
         };
         let light_rules =
             [false, true].map(|hittable| SplitWeights::light_rule_of(&view_rule, hittable));
-        let prepared = reuse.rule.prepares_light_sides()
+        let prepared = reuse.rule.prepares_sides()
             && matches!(count, MergeCount::Uniform(_) | MergeCount::Ovcm { .. });
         SplitWeights {
             count,
