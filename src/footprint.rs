@@ -185,7 +185,7 @@ impl BandedReuse {
                 return Band::Once;
             }
         }
-        let (qa, qb) = if self.c == DEFAULT_EXPONENT {
+        let powers = if self.c == DEFAULT_EXPONENT {
             (a2 * a2 * a, b2 * b2 * b)
         } else if self.c == 0.0 {
             (a2 * a2, b2 * b2)
@@ -193,13 +193,30 @@ impl BandedReuse {
             let power = 4.0 + 2.0 * self.c;
             (a.powf(power), b.powf(power))
         };
+        Band::Between(self.count_of_powers((a2, b2), powers))
+    }
+
+    /// Eq. 10's one division, from the squared roots (a², b²) and their powers
+    /// (a^(4+2c), b^(4+2c)); the ratio form where f32 cannot hold the powers.
+    #[inline(always)]
+    fn count_of_powers(&self, (a2, b2): (f32, f32), (qa, qb): (f32, f32)) -> f32 {
         let denominator = qb * self.inverse_light_paths + qa;
         let n = (qb + qa) / denominator;
         if n.is_finite() && denominator >= f32::MIN_POSITIVE {
-            Band::Between(n)
+            n
         } else {
-            Band::Between(reuse_factor_of_ratio(a2 / b2, self.inverse_light_paths, self.c))
+            reuse_factor_of_ratio(a2 / b2, self.inverse_light_paths, self.c)
         }
+    }
+
+    /// [`BandedReuse::band_of_roots`]'s n for the default c = 0.5 without bands (δ = 0), the
+    /// same operations without deciding c and δ at every vertex: for loops that decided them
+    /// once.
+    #[inline(always)]
+    pub fn default_count_of_roots(&self, a: f32, b: f32) -> f32 {
+        debug_assert!(!self.banded && self.c == DEFAULT_EXPONENT);
+        let (a2, b2) = (a * a, b * b);
+        self.count_of_powers((a2, b2), (a2 * a2 * a, b2 * b2 * b))
     }
 
     /// n' of that merge.

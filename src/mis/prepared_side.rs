@@ -36,7 +36,7 @@
 
 use super::split_path::{MergeCount, SideRule};
 use super::sub_path::SubPathDensities;
-use crate::footprint::{Band, Footprint};
+use crate::footprint::{Band, BandedReuse, Footprint, DEFAULT_EXPONENT};
 
 /// One predecessor that can merge, beyond the nearest (16 bytes).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -197,24 +197,70 @@ impl PathSteps {
     }
 }
 
-/// Eq. 10's count of a merge whose view and light footprints have roots `view_root` and
-/// `light_root` (p0 folded in), under `count` (the uniform count or OVCM without bands).
-/// Inlined: it is the inner step of every prepared side's sum, a few multiplications and one
-/// division, less than a call costs.
-#[inline(always)]
-fn merge_count(count: MergeCount, view_root: f32, light_root: f32) -> f64 {
-    match count {
-        MergeCount::Ovcm { reuse, .. } => match reuse.band_of_roots(view_root, light_root) {
-            Band::Full => reuse.light_paths as f64,
+/// How often a merge counts, from its view and light footprints' roots (p0 folded in): the
+/// count decided once per technique, so that the sums below are compiled once per kind and
+/// decide nothing per vertex.
+trait Count: Copy {
+    fn of_roots(self, view_root: f32, light_root: f32) -> f64;
+}
+
+/// Every merge counts nΦ.
+#[derive(Clone, Copy)]
+struct UniformCount(f64);
+
+impl Count for UniformCount {
+    #[inline(always)]
+    fn of_roots(self, _: f32, _: f32) -> f64 {
+        self.0
+    }
+}
+
+/// Eq. 10 with the default c = 0.5 and no bands: OVCM's default.
+#[derive(Clone, Copy)]
+struct DefaultOvcm(BandedReuse);
+
+impl Count for DefaultOvcm {
+    #[inline(always)]
+    fn of_roots(self, view_root: f32, light_root: f32) -> f64 {
+        self.0.default_count_of_roots(view_root, light_root) as f64
+    }
+}
+
+/// Eq. 10 with any other c (no bands: the prepared sides never see them).
+#[derive(Clone, Copy)]
+struct AnyOvcm(BandedReuse);
+
+impl Count for AnyOvcm {
+    #[inline(always)]
+    fn of_roots(self, view_root: f32, light_root: f32) -> f64 {
+        match self.0.band_of_roots(view_root, light_root) {
+            Band::Full => self.0.light_paths as f64,
             Band::Once => 1.0,
             Band::Between(n) => n as f64,
-        },
-        MergeCount::Uniform(light_paths) | MergeCount::VcmStar { light_paths, .. } => {
-            // (VCM* never comes here: its counts differ per vertex; `split_path` walks it.)
-            debug_assert!(!matches!(count, MergeCount::VcmStar { .. }));
-            light_paths
         }
     }
+}
+
+/// Runs `$body` with `$n` bound to `count` as a [`Count`] (and `$epsilon` to its footprint ϵ),
+/// one copy of `$body` per kind.
+macro_rules! with_count {
+    ($count:expr, |$n:ident, $epsilon:ident| $body:expr) => {
+        match $count {
+            MergeCount::Ovcm { reuse, epsilon: $epsilon } if reuse.c == DEFAULT_EXPONENT => {
+                let $n = DefaultOvcm(reuse);
+                $body
+            }
+            MergeCount::Ovcm { reuse, epsilon: $epsilon } => {
+                let $n = AnyOvcm(reuse);
+                $body
+            }
+            // (VCM* never comes here: its counts differ per vertex; `split_path` walks it.)
+            MergeCount::Uniform(light_paths) | MergeCount::VcmStar { light_paths, .. } => {
+                let ($n, $epsilon) = (UniformCount(light_paths), 0.0);
+                $body
+            }
+        }
+    };
 }
 
 impl PreparedSide {
@@ -292,56 +338,49 @@ impl PreparedSide {
 
     /// The terms of x_0 … x_{b−1} (`VIEW`: of a view side) for a technique whose x_b
     /// samples x_{b−1} with `approach.rev_w` and brings the other side's footprint
-    /// `approach.other` to x_b: W · (S + π r² Σ n_m c_m).
-    fn behind<const VIEW: bool>(
+    /// `approach.other` to x_b: W · (S + π r² Σ n_m c_m), merges counting `n` (footprints
+    /// grown with ϵ = `epsilon`).
+    #[inline(always)]
+    fn behind<const VIEW: bool, C: Count>(
         &self,
         store: &[Predecessor],
         approach: &Approach,
         merge_area: f64,
-        count: MergeCount,
+        (n, epsilon): (C, f32),
     ) -> f64 {
+        let rev_w = approach.rev_w as f64;
         if self.nearest_coefficient == 0.0 && self.len == 0 {
             // Nothing behind can merge (a vertex one bounce from its source or the pinhole):
             // no footprint to grow.
-            return approach.rev_w as f64 * self.connections as f64;
+            return rev_w * self.connections as f64;
         }
-        let rest = self.predecessors(store);
-        let merges = match count {
-            MergeCount::Ovcm { epsilon, .. } => {
-                let (other, scale) = (approach.other, approach.other_scale);
-                // The other footprint crossing x_b's segment into x_{b−1}.
-                let w0 =
-                    other.sqrt_solid_angle + Footprint::solid_angle_step(approach.rev_w, epsilon);
-                let a0 = other.sqrt_area + w0 * self.distance;
-                let n = |own_root: f32, other_root: f32| {
-                    let other_root = other_root * scale;
-                    if VIEW {
-                        merge_count(count, own_root, other_root)
-                    } else {
-                        merge_count(count, other_root, own_root)
-                    }
-                };
-                let mut sum = 0.0f64;
-                if self.nearest_coefficient != 0.0 {
-                    sum = self.nearest_coefficient as f64 * n(self.nearest_root, a0);
-                }
-                for p in rest {
-                    let other_root = a0 + w0 * p.distance_sum + p.step_sum;
-                    sum += p.coefficient as f64 * n(p.root, other_root);
-                }
-                sum
-            }
-            _ => {
-                let sum: f64 = rest.iter().map(|p| p.coefficient as f64).sum();
-                merge_count(count, 0.0, 0.0) * (self.nearest_coefficient as f64 + sum)
+        let (other, scale) = (approach.other, approach.other_scale);
+        // The other footprint crossing x_b's segment into x_{b−1}.
+        let w0 = other.sqrt_solid_angle + Footprint::solid_angle_step(approach.rev_w, epsilon);
+        let a0 = other.sqrt_area + w0 * self.distance;
+        let count = |own_root: f32, other_root: f32| {
+            let other_root = other_root * scale;
+            if VIEW {
+                n.of_roots(own_root, other_root)
+            } else {
+                n.of_roots(other_root, own_root)
             }
         };
-        approach.rev_w as f64 * (self.connections as f64 + merge_area * merges)
+        let mut merges = 0.0f64;
+        if self.nearest_coefficient != 0.0 {
+            merges = self.nearest_coefficient as f64 * count(self.nearest_root, a0);
+        }
+        for p in self.predecessors(store) {
+            let other_root = a0 + w0 * p.distance_sum + p.step_sum;
+            merges += p.coefficient as f64 * count(p.root, other_root);
+        }
+        rev_w * (self.connections as f64 + merge_area * merges)
     }
 
     /// A merge's light side, the photon being x_b: the terms of x_0 … x_{b−1}, for a view
     /// vertex whose footprint is `approach.other` and whose BSDF samples the photon's
-    /// incoming direction with `approach.rev_w`.
+    /// incoming direction with `approach.rev_w`, merges counting `count` (the uniform count
+    /// or OVCM without bands).
     pub fn light_terms(
         &self,
         store: &[Predecessor],
@@ -349,14 +388,14 @@ impl PreparedSide {
         merge_area: f64,
         count: MergeCount,
     ) -> LightTerms {
-        LightTerms {
-            total: self.behind::<false>(store, approach, merge_area, count),
-            joint_connects: self.joint_connects,
-        }
+        let total = with_count!(count, |n, epsilon| {
+            self.behind::<false, _>(store, approach, merge_area, (n, epsilon))
+        });
+        LightTerms { total, joint_connects: self.joint_connects }
     }
 
     /// The whole side x_0 … x_b (`VIEW`: a view side) of a technique joined at x_b, which
-    /// reaches x_b as `approach` says.
+    /// reaches x_b as `approach` says, merges counting `count`.
     pub fn joined_terms<const VIEW: bool>(
         &self,
         store: &[Predecessor],
@@ -364,20 +403,34 @@ impl PreparedSide {
         merge_area: f64,
         count: MergeCount,
     ) -> SideTerms {
+        with_count!(count, |n, epsilon| {
+            self.joined_with::<VIEW, _>(store, approach, merge_area, (n, epsilon))
+        })
+    }
+
+    /// [`Self::joined_terms`] with the count decided.
+    #[inline(always)]
+    fn joined_with<const VIEW: bool, C: Count>(
+        &self,
+        store: &[Predecessor],
+        approach: &Approach,
+        merge_area: f64,
+        (n, epsilon): (C, f32),
+    ) -> SideTerms {
         let last_rev_a = approach.last_rev_a as f64;
         let merge_at_joint = if self.joint_merges {
             let (own, other) = (self.footprint.sqrt_area, approach.other.sqrt_area);
-            let n = if VIEW {
-                merge_count(count, own, other * approach.other_scale)
+            let count = if VIEW {
+                n.of_roots(own, other * approach.other_scale)
             } else {
-                merge_count(count, other * approach.other_scale, own * self.light_scale)
+                n.of_roots(other * approach.other_scale, own * self.light_scale)
             };
-            n * merge_area * last_rev_a
+            count * merge_area * last_rev_a
         } else {
             0.0
         };
         let ratio = last_rev_a / self.own_a as f64;
-        let behind = self.behind::<VIEW>(store, approach, merge_area, count);
+        let behind = self.behind::<VIEW, C>(store, approach, merge_area, (n, epsilon));
         let total = merge_at_joint + ratio * self.joint_connection as f64 + ratio * behind;
         SideTerms { total, merge_at_joint }
     }
