@@ -275,7 +275,7 @@ impl SplitWeights {
         at: &ViewVertex,
         end: &DistantEnd,
         sample: &NextEvent,
-        prepared: Option<&ViewScratch>,
+        prepared: Option<&mut ViewScratch>,
     ) -> f32 {
         let (source, beam) = self.distant_source(end, sample.bsdf_fwd_w);
         let last_rev_a = end.pdf_pos * sample.cos_to_light;
@@ -304,7 +304,7 @@ impl SplitWeights {
         &self,
         at: &ViewVertex,
         sample: &NextEvent,
-        prepared: Option<&ViewScratch>,
+        prepared: Option<&mut ViewScratch>,
     ) -> f32 {
         let (ls, pick) = (sample.ls, sample.pick);
         let d = ls.distance;
@@ -338,10 +338,30 @@ impl SplitWeights {
 }
 
 impl SplitWeights {
-    /// The view side prepared at `at` (by [`Weights::prepare_view`]) as a technique reaching
-    /// it along `approach` sees it.
-    fn view_terms(&self, at: &ViewVertex, scratch: &ViewScratch, approach: &Approach) -> SideTerms {
-        debug_assert_eq!(scratch.prepared_for, at.view.len(), "view side not prepared here");
+    /// Prepares the view side of `at` in `scratch`: its steps caught up with the vertices the
+    /// view sub-path reached since the last preparation, then the side itself.
+    fn prepare_view_side(&self, at: &ViewVertex, scratch: &mut ViewScratch) {
+        let view = at.view;
+        let a = view.len();
+        let ViewScratch { side, store, steps, prepared_for } = scratch;
+        steps.update(view, a - 1, &self.view_rule, 1.0);
+        let y = &view[a - 1];
+        // rev_a of y_{a−2} per unit of the density W it is sampled with (the pinhole y_0
+        // takes no part).
+        let g = if a >= 3 { y.cos_prev / (y.distance_prev * y.distance_prev) } else { 0.0 };
+        store.clear();
+        *side = PreparedSide::prepare(view, steps, a - 1, g, 1.0, store);
+        *prepared_for = a;
+    }
+    fn view_terms(
+        &self,
+        at: &ViewVertex,
+        scratch: &mut ViewScratch,
+        approach: &Approach,
+    ) -> SideTerms {
+        if scratch.prepared_for != at.view.len() {
+            self.prepare_view_side(at, scratch);
+        }
         let area = self.setup.merge_area;
         scratch.side.joined_terms::<true>(&scratch.store, approach, area, self.count)
     }
@@ -370,7 +390,7 @@ impl SplitWeights {
     fn prepared_next_event(
         &self,
         at: &ViewVertex,
-        scratch: &ViewScratch,
+        scratch: &mut ViewScratch,
         sample: &NextEvent,
         (source, hittable): (&SubPathDensities, bool),
         (other, light_scale, last_rev_a): (Footprint, f32, f32),
@@ -391,7 +411,7 @@ impl SplitWeights {
     fn prepared_connection(
         &self,
         at: &ViewVertex,
-        scratch: &ViewScratch,
+        scratch: &mut ViewScratch,
         link: &Link,
         (light_side, store): (&PreparedSide, &[Predecessor]),
     ) -> f32 {
@@ -446,7 +466,7 @@ impl SplitWeights {
     fn prepared_merge(
         &self,
         at: &ViewVertex,
-        scratch: &ViewScratch,
+        scratch: &mut ViewScratch,
         merge: &MergeSample<SplitPhoton>,
     ) -> f32 {
         let Some(y) = at.view.last() else { return 0.0 };
@@ -516,30 +536,18 @@ impl Weights for SplitWeights {
         photon_sides.push(side);
     }
 
-    /// The view side of `at`, prepared for its next-event estimation, connections and merges.
+    /// A new view vertex: its view side is prepared when its first technique with a weight to
+    /// compute needs it (most vertices' shadow rays or empty merge discs leave some without).
     fn prepare_view(&self, at: &ViewVertex, scratch: &mut ViewScratch) {
-        let view = at.view;
-        let a = view.len();
+        let a = at.view.len();
         if !self.prepared || a < 2 {
             return;
         }
-        let ViewScratch { side, store, steps, prepared_for } = scratch;
         // Every view sub-path's first vertex comes with the pinhole alone before it.
         if a == 2 {
-            steps.restart();
+            scratch.steps.restart();
         }
-        steps.update(view, a - 1, &self.view_rule, 1.0);
-        *prepared_for = 0;
-        if at.bsdf.is_delta() {
-            return; // no technique here; the steps are kept for the next vertex
-        }
-        let y = &view[a - 1];
-        // rev_a of y_{a−2} per unit of the density W it is sampled with (the pinhole y_0
-        // takes no part).
-        let g = if a >= 3 { y.cos_prev / (y.distance_prev * y.distance_prev) } else { 0.0 };
-        store.clear();
-        *side = PreparedSide::prepare(view, steps, a - 1, g, 1.0, store);
-        *prepared_for = a;
+        scratch.prepared_for = 0;
     }
 
     fn for_pass(engine: &Vcm, k: &IterationConstants) -> SplitWeights {
@@ -611,7 +619,7 @@ impl Weights for SplitWeights {
     }
 
     fn next_event(&self, at: &ViewVertex, sample: &NextEvent, scratch: &mut ViewScratch) -> f32 {
-        let prepared = self.prepared.then_some(&*scratch);
+        let prepared = self.prepared.then_some(scratch);
         match sample.distant_end() {
             Some(end) => self.distant_next_event(at, &end, sample, prepared),
             None => self.finite_next_event(at, sample, prepared),
