@@ -373,7 +373,8 @@ impl<W: Weights> VcmPass<'_, W> {
             light: None,
             distance: 0.0,
         };
-        if self.scene.occluded(&origin.shadow_ray_to(camera.position, None)) {
+        // `to_camera` is the ray's `target - point`: not computed a second time.
+        if self.scene.occluded(&origin.shadow_ray_towards(camera.position, to_camera, None)) {
             return;
         }
         // Weighed only when visible: the general heuristics' weights cost more than the ray.
