@@ -113,26 +113,16 @@ impl SurfaceHit {
     /// parallel to the segment, shifted by the origin's offset, and where the two surfaces
     /// face each other its end can fall behind the target's surface: the target then occludes
     /// itself, and connections between facing surfaces at grazing angles are lost.
+    ///
+    /// Inlined into its callers: out of line, the call and the ray returned through memory
+    /// cost more than the ray's arithmetic. The callers' `target - point` is not passed in:
+    /// it is `Vec3` there, and packing it into a `Vec3A` costs more than the one SIMD
+    /// subtraction here (measured: −0.6 M instructions against passing it, VCM 64²).
     #[inline]
     pub fn shadow_ray_to(&self, target: Vec3, target_normal: Option<Vec3>) -> Ray {
-        self.shadow_ray_towards(target, target - self.point, target_normal)
-    }
-
-    /// [`shadow_ray_to`](Self::shadow_ray_to), given `to_target = target - self.point`,
-    /// which connections and light tracing have already computed for their geometry: the
-    /// subtraction is the same IEEE one in `Vec3` as in `Vec3A`, so the ray keeps its bits.
-    /// The rest cannot come from the caller's direction and distance: the ray runs between
-    /// the pushed ends, not the surface points.
-    #[inline]
-    pub fn shadow_ray_towards(
-        &self,
-        target: Vec3,
-        to_target: Vec3,
-        target_normal: Option<Vec3>,
-    ) -> Ray {
         let point = Vec3A::from(self.point);
         let target = Vec3A::from(target);
-        let origin = offset_towards(point, self.geometric_normal.into(), to_target.into());
+        let origin = offset_towards(point, self.geometric_normal.into(), target - point);
         let end = match target_normal {
             Some(n) => offset_towards(target, n.into(), origin - target),
             None => target,

@@ -373,8 +373,7 @@ impl<W: Weights> VcmPass<'_, W> {
             light: None,
             distance: 0.0,
         };
-        // `to_camera` is the ray's `target - point`: not computed a second time.
-        if self.scene.occluded(&origin.shadow_ray_towards(camera.position, to_camera, None)) {
+        if self.scene.occluded(&origin.shadow_ray_to(camera.position, None)) {
             return;
         }
         // Weighed only when visible: the general heuristics' weights cost more than the ray.

@@ -154,8 +154,7 @@ impl<W: Weights> VcmPass<'_, W> {
             if unweighted == Rgb::ZERO || !unweighted.is_finite() {
                 continue;
             }
-            // `to_light` is the ray's `target - point`: not computed a second time.
-            let shadow = surface.shadow_ray_towards(v.position, to_light, Some(v.geometric_normal));
+            let shadow = surface.shadow_ray_to(v.position, Some(v.geometric_normal));
             rays.shadow += 1;
             // Visibility before the weight (the general heuristics' weights cost more than a
             // shadow ray), except for packets, which trace the whole batch at the end.
