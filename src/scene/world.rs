@@ -113,6 +113,12 @@ impl SurfaceHit {
     /// parallel to the segment, shifted by the origin's offset, and where the two surfaces
     /// face each other its end can fall behind the target's surface: the target then occludes
     /// itself, and connections between facing surfaces at grazing angles are lost.
+    ///
+    /// Inlined into its callers: out of line, the call and the ray returned through memory
+    /// cost more than the ray's arithmetic. The callers' `target - point` is not passed in:
+    /// it is `Vec3` there, and packing it into a `Vec3A` costs more than the one SIMD
+    /// subtraction here (measured: −0.6 M instructions against passing it, VCM 64²).
+    #[inline]
     pub fn shadow_ray_to(&self, target: Vec3, target_normal: Option<Vec3>) -> Ray {
         let point = Vec3A::from(self.point);
         let target = Vec3A::from(target);
