@@ -256,6 +256,7 @@ macro_rules! with_count {
             }
             // (VCM* never comes here: its counts differ per vertex; `split_path` walks it.)
             MergeCount::Uniform(light_paths) | MergeCount::VcmStar { light_paths, .. } => {
+                debug_assert!(!matches!($count, MergeCount::VcmStar { .. }), "VCM* walks");
                 let ($n, $epsilon) = (UniformCount(light_paths), 0.0);
                 $body
             }

@@ -28,9 +28,10 @@ pub(super) struct LightChunk {
     /// The vertices' MIS densities, index for index, when the split or the general evaluator
     /// weighs (empty with the constant-cost weights, which do not read them).
     pub(super) densities: Vec<SubPathDensities>,
-    /// The split evaluator's merge records (OVCM at δ = 0, the uniform count): each vertex's
-    /// light side prepared for merges, index for index, and the predecessors they refer to
-    /// (`crate::mis::prepared_side`); empty with the other weights.
+    /// The split evaluator's prepared light sides (OVCM at δ = 0, the uniform count): each
+    /// stored vertex's, index for index, which its photon copies and its connections and
+    /// light tracing read, and the predecessors they refer to (`crate::mis::prepared_side`);
+    /// empty with the other weights.
     pub(super) photon_sides: Vec<PreparedSide>,
     pub(super) predecessors: Vec<Predecessor>,
     /// The split evaluator's scratch for one sub-path's steps while its photons are prepared.
