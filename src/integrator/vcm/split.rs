@@ -281,15 +281,8 @@ impl SplitWeights {
         let last_rev_a = end.pdf_pos * sample.cos_to_light;
         let hittable = !end.delta_direction;
         if let Some(scratch) = prepared {
-            let light_scale = 1.0 / end.pick.sqrt();
             let source = (&source[0], hittable);
-            return self.prepared_next_event(
-                at,
-                scratch,
-                sample,
-                source,
-                (beam, light_scale, last_rev_a),
-            );
+            return self.prepared_next_event(at, scratch, sample, source, (beam, last_rev_a));
         }
         let light = self.source_side(&source, end.pick, hittable);
         let mut view_side = self.view_side(at.view, last_rev_a, sample.bsdf_rev_w);
@@ -319,15 +312,8 @@ impl SplitWeights {
         let last_rev_a = ls.emission_pdf_w * sample.cos_to_light / (d * d);
         let other = self.across(source[0].footprint, ls.emission_pdf_w, d);
         if let Some(scratch) = prepared {
-            let light_scale = 1.0 / pick.sqrt();
             let source = (&source[0], surface);
-            return self.prepared_next_event(
-                at,
-                scratch,
-                sample,
-                source,
-                (other, light_scale, last_rev_a),
-            );
+            return self.prepared_next_event(at, scratch, sample, source, (other, last_rev_a));
         }
         let light_side = self.source_side(&source, pick, surface);
         let mut view_side = self.view_side(at.view, last_rev_a, sample.bsdf_rev_w);
@@ -385,17 +371,18 @@ impl SplitWeights {
     }
 
     /// Next-event estimation's weight from the prepared view side: the light side is the
-    /// source `source` (`hittable` or not), its footprint grown into the view vertex
-    /// `other`, its light's 1 / √p0 `light_scale`, the view vertex reached with `last_rev_a`.
+    /// source `source` (`hittable` or not) of the light the sample picked, its footprint
+    /// grown into the view vertex `other`, the view vertex reached with `last_rev_a`.
     fn prepared_next_event(
         &self,
         at: &ViewVertex,
         scratch: &mut ViewScratch,
         sample: &NextEvent,
         (source, hittable): (&SubPathDensities, bool),
-        (other, light_scale, last_rev_a): (Footprint, f32, f32),
+        (other, last_rev_a): (Footprint, f32),
     ) -> f32 {
         let Some(y) = at.view.last() else { return 0.0 };
+        let light_scale = 1.0 / sample.pick.sqrt();
         let approach =
             Approach { other, other_scale: light_scale, last_rev_a, rev_w: sample.bsdf_rev_w };
         profile::time(Kind::Mis, || {
