@@ -318,6 +318,12 @@ struct HeuristicArgs {
     /// of vertices at once). 0: Eq. 10 everywhere.
     #[arg(long, allow_negative_numbers = true, default_value_t = ovcm::footprint::DEFAULT_DELTA)]
     ovcm_delta: f32,
+    /// OVCM: restart each footprint this many non-delta events before the vertex it is read
+    /// at (issue 23's windowed footprints: beyond the window a vertex's counts are fixed by its
+    /// own sub-path). 0: the exact footprints of Eqs. 5–7. Weighed by the full-path evaluator
+    /// (`--general-mis`'s), whatever that flag says.
+    #[arg(long, default_value_t = 0)]
+    ovcm_window: u32,
     /// VCM*: counters in its photon-density grid (4 bytes each), its memory bound.
     #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>, default_value_t = 1 << 20)]
     density_cells: usize,
@@ -361,6 +367,7 @@ impl HeuristicArgs {
             ovcm_c: self.ovcm_c,
             ovcm_epsilon: self.ovcm_eps,
             ovcm_delta: self.ovcm_delta,
+            ovcm_window: self.ovcm_window,
             density_cells: self.density_cells,
             corr_angle: self.corr_angle,
         })

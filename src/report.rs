@@ -250,6 +250,7 @@ pub fn parameters(report: &Report) -> Vec<(&'static str, String)> {
         ("OVCM c (Eq. 10)", h.ovcm_c.to_string()),
         ("OVCM ϵ (Eq. 5)", h.ovcm_epsilon.to_string()),
         ("OVCM δ (banded reuse)", h.ovcm_delta.to_string()),
+        ("OVCM footprint window (events; 0: exact)", h.ovcm_window.to_string()),
         ("VCM* density cells", h.density_cells.to_string()),
         ("vcm-corr cone half-angle (degrees)", h.corr_angle.to_string()),
     ]

@@ -155,6 +155,10 @@ pub struct Heuristics {
     /// OVCM's δ: the bands where its reuse factor counts nΦ or 1 exactly
     /// (`footprint::BandedReuse`; 0: Eq. 10 everywhere).
     pub ovcm_delta: f32,
+    /// OVCM's footprint window: each footprint restarted `ovcm_window` non-delta events
+    /// before the vertex it is read at (0: the exact footprints of Eqs. 5–7;
+    /// `FullPath::windowed_ovcm_reuse`). Weighed by the full-path evaluator.
+    pub ovcm_window: u32,
     /// VCM*: counters in the photon-density grid (4 bytes each): its memory bound.
     pub density_cells: usize,
     /// vcm-corr, ovcm-corr: half-angle θ in degrees of the cone around the primary ray whose
@@ -171,6 +175,7 @@ impl Default for Heuristics {
             ovcm_c: footprint::DEFAULT_EXPONENT,
             ovcm_epsilon: footprint::DEFAULT_EPSILON,
             ovcm_delta: footprint::DEFAULT_DELTA,
+            ovcm_window: 0,
             density_cells: 1 << 20,
             corr_angle: crate::mis::correlation::DEFAULT_ANGLE_DEGREES,
         }
@@ -290,6 +295,7 @@ mod tests {
             "ovcm_c": footprint::DEFAULT_EXPONENT,
             "ovcm_epsilon": footprint::DEFAULT_EPSILON,
             "ovcm_delta": footprint::DEFAULT_DELTA,
+            "ovcm_window": 0,
             "general_mis": false,
             "technique": [2, 1],
             "path_length": null,

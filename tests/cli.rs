@@ -162,6 +162,7 @@ fn the_statistics_json_keeps_its_keys_types_and_sorted_order() {
             "ovcm_c",
             "ovcm_delta",
             "ovcm_epsilon",
+            "ovcm_window",
             "path_length",
             "radius",
             "radius_alpha",

@@ -89,6 +89,10 @@ fn bidirectional_images_match_path_tracing_per_region() {
         let film = render_with(algorithm, spp, max_depth, 2, |_| {});
         assert_agrees(&film, &reference, 0.0035, &format!("{algorithm}, max depth {max_depth}"));
     }
+    // OVCM's windowed footprints (issue 23, step 4): other counts, still a function of the
+    // full path, so the same image.
+    let film = render_with(Algorithm::Ovcm, 1536, max_depth, 2, |s| s.heuristics.ovcm_window = 1);
+    assert_agrees(&film, &reference, 0.0035, &format!("ovcm window 1, max depth {max_depth}"));
 }
 
 #[test]

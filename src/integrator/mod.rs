@@ -182,15 +182,17 @@ pub fn weighting(settings: &RenderSettings) -> vcm::Weighting {
         c: settings.heuristics.ovcm_c,
         epsilon: settings.heuristics.ovcm_epsilon,
         delta: settings.heuristics.ovcm_delta,
+        window: settings.heuristics.ovcm_window,
         density_cells: settings.heuristics.density_cells,
         tan_angle: settings.corr_tan_angle(),
     };
-    let evaluator = if settings.general_mis && engine.general_mis {
+    let rule = engine.reuse.rule(&parameters);
+    let evaluator = if (settings.general_mis && engine.general_mis) || rule.needs_full_paths() {
         Evaluator::FullPath
     } else {
         engine.evaluator
     };
-    vcm::Weighting { rule: engine.reuse.rule(&parameters), evaluator }
+    vcm::Weighting { rule, evaluator }
 }
 
 /// Rays traced, by purpose. Counted per tile and summed, so totals do not depend on threads.

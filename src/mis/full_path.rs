@@ -313,6 +313,72 @@ impl FullPath {
             };
         }
     }
+
+    /// OVCM's n_i (Eq. 10, banded by δ) from *windowed* footprints (docs/ovcm-math.md,
+    /// "Windowed footprints"): at each vertex, each footprint is grown as Eqs. 5–7 grow it but
+    /// restarted (zero area, zero solid angle) just before the `window`-th non-delta event
+    /// before the vertex on its own side — the camera's or a vertex's sampled direction for
+    /// the view footprint, the light's emission or a vertex's sampled direction for the light
+    /// footprint. Where a side has fewer events than that, its footprint is the exact one
+    /// (the light's area and p0 as always), so a window longer than the path gives
+    /// [`FullPath::ovcm_reuse`]'s factors. Still a function of the full path alone, so the
+    /// weights stay a partition of unity; what it buys is that a vertex more than `window`
+    /// events from a technique's joint sees footprints its own sub-path fixes. Delta vertices
+    /// cannot merge: they get 1.
+    pub fn windowed_ovcm_reuse(
+        &self,
+        reuse: &BandedReuse,
+        epsilon: f32,
+        window: usize,
+        out: &mut Vec<f64>,
+    ) {
+        debug_assert!(window >= 1, "a window of at least one event");
+        let v = &self.vertices;
+        let k = self.segments();
+        out.clear();
+        out.resize(k + 1, 1.0);
+        for i in 1..k {
+            if v[i].delta {
+                continue;
+            }
+            // The view footprint: the events are the camera (x_0) and the non-delta vertices
+            // before x_i; start just before the window-th nearest (x_0 at the latest).
+            let mut start = i - 1;
+            let mut events = 0;
+            while start > 0 {
+                if !v[start].delta {
+                    events += 1;
+                    if events == window {
+                        break;
+                    }
+                }
+                start -= 1;
+            }
+            let mut f = Footprint::start(0.0);
+            for m in start + 1..=i {
+                f = f.extend(camera_side_pdf(v, m), v[m].distance_prev, epsilon);
+            }
+            // The light footprint: the events are the non-delta vertices after x_i and the
+            // light's emission (none for a sun's delta direction); the exact footprint if the
+            // window reaches the light.
+            let mut end = i + 1;
+            let mut events = 0;
+            while end < k {
+                if !v[end].delta {
+                    events += 1;
+                    if events == window {
+                        break;
+                    }
+                }
+                end += 1;
+            }
+            let mut g = Footprint::start(if end == k { self.light_area } else { 0.0 });
+            for m in (i..end).rev() {
+                g = self.light_footprint_step(g, m, epsilon);
+            }
+            out[i] = reuse.factor(f.area(1.0), g.area(self.light_selection)) as f64;
+        }
+    }
 }
 
 /// The solid-angle density with which x_{i−1} sampled the direction to x_i (the camera side's
@@ -517,7 +583,8 @@ mod reuse_tests {
 
     #[test]
     fn per_vertex_reuse_keeps_a_partition_of_unity_for_all_heuristics() {
-        // vcm, ovcm, vcm-star, vcm-corr, ovcm-corr: every heuristic is a per-vertex n_i.
+        // vcm, ovcm (exact or windowed), vcm-star, vcm-corr, ovcm-corr: every heuristic is a
+        // per-vertex n_i.
         let mut s = Sampler::from_seed(29);
         let setup = MergeSetup { merge_area: 1e-3, light_paths: 4096.0 };
         for trial in 0..300 {
@@ -546,7 +613,15 @@ mod reuse_tests {
             for heuristic in 0..5 {
                 match heuristic {
                     0 => reuse = vec![setup.light_paths; k + 1],
-                    1 => path.ovcm_reuse(&BandedReuse::new(4096.0, 0.5, 0.0), 1e-2, &mut reuse),
+                    1 if trial % 2 == 0 => {
+                        path.ovcm_reuse(&BandedReuse::new(4096.0, 0.5, 0.0), 1e-2, &mut reuse)
+                    }
+                    1 => path.windowed_ovcm_reuse(
+                        &BandedReuse::new(4096.0, 0.5, 0.0),
+                        1e-2,
+                        1 + trial % 3,
+                        &mut reuse,
+                    ),
                     2 => path.vcm_star_reuse(4096.0, 1e-3, &mut reuse),
                     3 => path.correlation_reuse(4096.0, tan_angle, &mut reuse),
                     _ => path.ovcm_correlation_reuse(
@@ -625,5 +700,71 @@ mod reuse_tests {
             }
         }
         assert!(checked > 1000, "{checked} non-zero weights compared");
+    }
+
+    #[test]
+    fn a_window_longer_than_the_path_gives_the_exact_footprints() {
+        let mut sampler = Sampler::from_seed(83);
+        let banded = BandedReuse::new(4096.0, 0.5, 0.0);
+        let (mut exact, mut windowed) = (Vec::new(), Vec::new());
+        let mut differing = 0;
+        for trial in 0..300 {
+            let k = 2 + trial % 9;
+            let mut path = random_path(&mut sampler, k, trial % 2 == 1);
+            path.light_at_infinity = trial % 4 >= 2;
+            path.ovcm_reuse(&banded, 1e-2, &mut exact);
+            path.windowed_ovcm_reuse(&banded, 1e-2, k, &mut windowed);
+            // (The interior vertices: only they merge.)
+            assert_eq!(exact[1..k], windowed[1..k], "trial {trial}: a window of k is no window");
+            path.windowed_ovcm_reuse(&banded, 1e-2, 1, &mut windowed);
+            differing += exact[1..k].iter().zip(&windowed[1..k]).filter(|(a, b)| a != b).count();
+        }
+        assert!(differing > 300, "a window of one event changes the counts: {differing}");
+    }
+
+    #[test]
+    fn a_window_of_one_event_restarts_each_footprint_at_the_nearest_event() {
+        // x_0 pinhole, x_1, x_2 (delta), x_3, x_4 light; by hand with ϵ = 0 and nΦ = 8.
+        let vertex =
+            |pdf_camera_w: f32, pdf_light_w: f32, distance_prev: f32, delta: bool| FullVertex {
+                pdf_camera_a: 1.0,
+                pdf_light_a: 1.0,
+                pdf_camera_w,
+                pdf_light_w,
+                distance_prev,
+                delta,
+                photon_density: 0.0,
+            };
+        let path = FullPath {
+            vertices: vec![
+                vertex(1.0, 0.0, 0.0, false),
+                vertex(4.0, 1.0, 2.0, false),
+                vertex(1.0, 0.25, 1.0, true),
+                vertex(16.0, 9.0, 3.0, false),
+                vertex(1.0, 1.0, 0.5, false),
+            ],
+            light_hittable: true,
+            light_area: 4.0,
+            light_selection: 0.5,
+            light_at_infinity: false,
+        };
+        let banded = BandedReuse::new(8.0, 0.5, 0.0);
+        let mut n = Vec::new();
+        path.windowed_ovcm_reuse(&banded, 0.0, 1, &mut n);
+        // x_1: view from the pinhole (the exact one): √A = 2 / √4 = 1; light restarted at
+        // x_3 (x_2 is a delta: no event), grown through x_2 by x_3's step 1/√0.25 = 2 over
+        // 3 + 1: √A = 8, A = 64 / p0 = 128.
+        assert_eq!(n[1], banded.factor(1.0, 128.0) as f64);
+        // x_3: view restarted at x_1 (x_2 is a delta): step 1/√1 = 1 over 1 + 3: A = 16;
+        // light from x_4, the light itself, so the exact footprint: √A = √4 + 1/√9 · 0.5.
+        let light = (2.0f32 + 0.5 / 3.0) * (2.0 + 0.5 / 3.0) / 0.5;
+        assert_eq!(n[3], banded.factor(16.0, light) as f64);
+        assert_eq!(n[2], 1.0, "a delta vertex cannot merge");
+        // The exact footprints differ at x_3: the view footprint also carries the pinhole's
+        // step (√A = 1 + (1/√4 + 1) · 4 = 7).
+        let mut exact = Vec::new();
+        path.ovcm_reuse(&banded, 0.0, &mut exact);
+        assert_eq!(exact[3], banded.factor(49.0, light) as f64);
+        assert_ne!(exact[3], n[3]);
     }
 }

@@ -71,7 +71,7 @@ pub enum ReuseKind {
 }
 
 /// The parameters a rule may read (the command line's `--ovcm-c`, `--ovcm-eps`,
-/// `--ovcm-delta`, `--density-cells`, `--corr-angle`).
+/// `--ovcm-delta`, `--ovcm-window`, `--density-cells`, `--corr-angle`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReuseParameters {
     /// Eq. 10's exponent c.
@@ -80,6 +80,9 @@ pub struct ReuseParameters {
     pub epsilon: f32,
     /// The bands' δ of [`BandedReuse`] (0: Eq. 10 everywhere).
     pub delta: f32,
+    /// OVCM's footprint window in non-delta events (0: the exact footprints;
+    /// [`FullPath::windowed_ovcm_reuse`]).
+    pub window: u32,
     /// VCM*'s photon-density grid size, in counters.
     pub density_cells: usize,
     /// tan θ of the correlation cone.
@@ -90,7 +93,7 @@ pub struct ReuseParameters {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ReuseRule {
     Uniform,
-    Footprint { c: f32, epsilon: f32, delta: f32 },
+    Footprint { c: f32, epsilon: f32, delta: f32, window: u32 },
     PhotonDensity { cells: usize },
     Correlation { tan_angle: f32 },
     FootprintCorrelation { c: f32, epsilon: f32, tan_angle: f32 },
@@ -101,9 +104,12 @@ impl ReuseKind {
     pub fn rule(self, p: &ReuseParameters) -> ReuseRule {
         match self {
             ReuseKind::Uniform => ReuseRule::Uniform,
-            ReuseKind::Footprint => {
-                ReuseRule::Footprint { c: p.c, epsilon: p.epsilon, delta: p.delta }
-            }
+            ReuseKind::Footprint => ReuseRule::Footprint {
+                c: p.c,
+                epsilon: p.epsilon,
+                delta: p.delta,
+                window: p.window,
+            },
             ReuseKind::PhotonDensity => ReuseRule::PhotonDensity { cells: p.density_cells },
             ReuseKind::Correlation => ReuseRule::Correlation { tan_angle: p.tan_angle },
             ReuseKind::FootprintCorrelation => ReuseRule::FootprintCorrelation {
@@ -142,9 +148,15 @@ impl ReuseRule {
     pub fn prepares_sides(self) -> bool {
         match self {
             ReuseRule::Uniform => true,
-            ReuseRule::Footprint { delta, .. } => delta <= 0.0,
+            ReuseRule::Footprint { delta, window, .. } => delta <= 0.0 && window == 0,
             _ => false,
         }
+    }
+
+    /// Whether only the full-path evaluator weighs this rule whatever its kind: OVCM with
+    /// windowed footprints, which the split evaluator does not carry (yet).
+    pub fn needs_full_paths(self) -> bool {
+        matches!(self, ReuseRule::Footprint { window, .. } if window > 0)
     }
 
     /// VCM*'s grid size, if the rule counts photon densities.
@@ -191,6 +203,7 @@ impl IterationReuse {
         let light_paths = self.light_paths as f64;
         match self.rule {
             ReuseRule::Uniform => Some(MergeCount::Uniform(light_paths)),
+            ReuseRule::Footprint { window, .. } if window > 0 => None,
             ReuseRule::Footprint { epsilon, .. } => {
                 Some(MergeCount::Ovcm { reuse: self.banded?, epsilon })
             }
@@ -214,7 +227,9 @@ impl IterationReuse {
     ) -> Reuse<'f> {
         match (self.rule, self.banded) {
             (ReuseRule::Uniform, _) => Reuse::Uniform(f64::from(self.light_paths)),
-            (ReuseRule::Footprint { epsilon, .. }, Some(reuse)) => Reuse::Ovcm { reuse, epsilon },
+            (ReuseRule::Footprint { epsilon, window: 0, .. }, Some(reuse)) => {
+                Reuse::Ovcm { reuse, epsilon }
+            }
             _ => {
                 self.factors(path, factors, scratch);
                 Reuse::PerVertex(factors)
@@ -230,9 +245,12 @@ impl IterationReuse {
                 out.clear();
                 out.resize(path.vertices.len(), n as f64);
             }
-            ReuseRule::Footprint { epsilon, c, delta } => {
+            ReuseRule::Footprint { epsilon, c, delta, window } => {
                 let reuse = self.banded.unwrap_or_else(|| BandedReuse::new(n, c, delta));
-                path.ovcm_reuse(&reuse, epsilon, out)
+                match window {
+                    0 => path.ovcm_reuse(&reuse, epsilon, out),
+                    w => path.windowed_ovcm_reuse(&reuse, epsilon, w as usize, out),
+                }
             }
             ReuseRule::PhotonDensity { .. } => path.vcm_star_reuse(n, self.merge_area, out),
             ReuseRule::Correlation { tan_angle } => path.correlation_reuse(n, tan_angle, out),
@@ -252,8 +270,14 @@ impl IterationReuse {
 mod tests {
     use super::*;
 
-    const PARAMETERS: ReuseParameters =
-        ReuseParameters { c: 0.5, epsilon: 1e-2, delta: 0.0, density_cells: 64, tan_angle: 0.02 };
+    const PARAMETERS: ReuseParameters = ReuseParameters {
+        c: 0.5,
+        epsilon: 1e-2,
+        delta: 0.0,
+        window: 0,
+        density_cells: 64,
+        tan_angle: 0.02,
+    };
 
     const KINDS: [ReuseKind; 5] = [
         ReuseKind::Uniform,
@@ -278,6 +302,28 @@ mod tests {
             assert!(Evaluator::FullPath.evaluates(kind));
             assert_eq!(Evaluator::PartialSums.evaluates(kind), kind == ReuseKind::Uniform);
         }
+    }
+
+    #[test]
+    fn windowed_footprints_go_to_the_full_path_evaluator_alone() {
+        let windowed = ReuseParameters { window: 1, ..PARAMETERS };
+        let rule = ReuseKind::Footprint.rule(&windowed);
+        assert!(rule.needs_full_paths() && !rule.prepares_sides());
+        assert!(!ReuseKind::Footprint.rule(&PARAMETERS).needs_full_paths());
+        let reuse = rule.for_iteration(1024.0, 1e-3);
+        assert_eq!(reuse.merge_count(), None, "the split evaluator cannot count them");
+        let path = crate::mis::full_path::tests::random_path(
+            &mut crate::sampling::Sampler::from_seed(9),
+            6,
+            false,
+        );
+        let (mut out, mut scratch) = (Vec::new(), Vec::new());
+        let Reuse::PerVertex(factors) = reuse.full_path(&path, &mut out, &mut scratch) else {
+            panic!("windowed counts are given per vertex");
+        };
+        let mut expected = Vec::new();
+        path.windowed_ovcm_reuse(&BandedReuse::new(1024.0, 0.5, 0.0), 1e-2, 1, &mut expected);
+        assert_eq!(factors, &expected[..]);
     }
 
     #[test]
