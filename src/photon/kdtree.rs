@@ -42,7 +42,7 @@
 
 use super::gather::{gather_into, map_into};
 use super::{query_radius_sq, within_radius_a, Positioned};
-use glam::{Vec3, Vec3A};
+use glam::{Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
 
 /// Leaves hold at most this many items (and at least half as many, unless the tree has a
@@ -319,14 +319,23 @@ fn cmp_finite(a: f32, b: f32) -> std::cmp::Ordering {
 
 /// The axis along which the keys' bounding box is largest (ties: the lowest axis).
 fn widest_axis(keys: &[Node]) -> usize {
-    let mut lo = Vec3A::splat(f32::INFINITY);
-    let mut hi = Vec3A::splat(f32::NEG_INFINITY);
-    for k in keys {
-        let p = Vec3A::from_array(k.p);
-        lo = lo.min(p);
-        hi = hi.max(p);
+    // Each node is loaded whole, as four lanes (the fourth, its tag, is ignored): one 16-byte
+    // load where a `Vec3A` takes two or three instructions, with two pairs of bounds so that
+    // consecutive nodes do not wait on each other's `min`/`max`.
+    let lanes = |k: &Node| Vec4::from_array([k.p[0], k.p[1], k.p[2], f32::from_bits(k.tag)]);
+    let (mut lo, mut hi) = (Vec4::splat(f32::INFINITY), Vec4::splat(f32::NEG_INFINITY));
+    let (mut lo2, mut hi2) = (lo, hi);
+    let mut pairs = keys.chunks_exact(2);
+    for pair in &mut pairs {
+        let (a, b) = (lanes(&pair[0]), lanes(&pair[1]));
+        (lo, hi) = (lo.min(a), hi.max(a));
+        (lo2, hi2) = (lo2.min(b), hi2.max(b));
     }
-    let e = hi - lo;
+    for k in pairs.remainder() {
+        let a = lanes(k);
+        (lo, hi) = (lo.min(a), hi.max(a));
+    }
+    let e = hi.max(hi2) - lo.min(lo2);
     if e.x >= e.y && e.x >= e.z {
         0
     } else if e.y >= e.z {
