@@ -227,8 +227,10 @@ impl<T> KdTree<T> {
         let c_axes = center.to_array();
         let (len, depth) = (self.nodes.len(), self.depth);
         let leaves = 1usize << depth;
-        // Heap indices of the subtrees still to visit.
-        let mut stack = [0usize; STACK_DEPTH];
+        // Heap indices of the subtrees still to visit: below 2^29 (a tree over at most u32::MAX
+        // items has at most 2^28 leaves), so u32, whose 128 bytes are zeroed in a few stores
+        // where 256 bytes of usize took a call to memset on every query.
+        let mut stack = [0u32; STACK_DEPTH];
         let mut pending = 0;
         let mut node = 1usize;
         loop {
@@ -244,7 +246,7 @@ impl<T> KdTree<T> {
                     return;
                 }
                 pending -= 1;
-                node = stack[pending];
+                node = stack[pending] as usize;
                 continue;
             }
             let split = self.splits[node];
@@ -253,7 +255,7 @@ impl<T> KdTree<T> {
             let d = c_axes[(split.axis as usize).min(2)] - split.value;
             node = 2 * node + usize::from(d > 0.0);
             if d * d <= r2 {
-                stack[pending] = node ^ 1;
+                stack[pending] = (node ^ 1) as u32;
                 pending += 1;
             }
         }
