@@ -321,9 +321,9 @@ fn cmp_finite(a: f32, b: f32) -> std::cmp::Ordering {
 
 /// The axis along which the keys' bounding box is largest (ties: the lowest axis).
 fn widest_axis(keys: &[Node]) -> usize {
-    // Each node is loaded whole, as four lanes (the fourth, its tag, is ignored): one 16-byte
-    // load where a `Vec3A` takes two or three instructions, with two pairs of bounds so that
-    // consecutive nodes do not wait on each other's `min`/`max`.
+    // Each node is loaded whole, as four lanes (the fourth, its tag, is ignored): one aligned
+    // 16-byte load where `Vec3A::from_array` assembled the three lanes in four instructions,
+    // with two pairs of bounds so that consecutive nodes do not wait on each other's min/max.
     let lanes = |k: &Node| Vec4::from_array([k.p[0], k.p[1], k.p[2], f32::from_bits(k.tag)]);
     let (mut lo, mut hi) = (Vec4::splat(f32::INFINITY), Vec4::splat(f32::NEG_INFINITY));
     let (mut lo2, mut hi2) = (lo, hi);
