@@ -29,11 +29,11 @@ impl PhotonDensity {
         if !p.is_finite() {
             return None;
         }
-        let c = (p / self.cell).floor();
+        let c = p / self.cell;
         // Teschner et al. 2003's spatial hash.
-        let h = (c.x as i64 as u64).wrapping_mul(73_856_093)
-            ^ (c.y as i64 as u64).wrapping_mul(19_349_663)
-            ^ (c.z as i64 as u64).wrapping_mul(83_492_791);
+        let h = (floor_to_i64(c.x) as u64).wrapping_mul(73_856_093)
+            ^ (floor_to_i64(c.y) as u64).wrapping_mul(19_349_663)
+            ^ (floor_to_i64(c.z) as u64).wrapping_mul(83_492_791);
         Some((h % self.counts.len() as u64) as usize)
     }
 
@@ -61,10 +61,55 @@ impl PhotonDensity {
     }
 }
 
+/// ⌊x⌋ as an integer, exactly `x.floor() as i64` for every finite x (saturating alike beyond
+/// i64's range), without the call into libm's `floorf` that baseline x86-64 (no SSE4.1 `roundss`)
+/// makes for `f32::floor`: every light and view vertex of VCM* looks up its cell.
+#[inline]
+fn floor_to_i64(x: f32) -> i64 {
+    let truncated = x as i64;
+    // Truncation rounds towards zero: one too high for negative non-integers. (From 2^23 up
+    // every f32 is an integer, so `truncated as f32` is x itself there; below i64::MIN the
+    // truncation saturated, and so does the correction.)
+    truncated.saturating_sub(i64::from(truncated as f32 > x))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::sampling::Sampler;
+
+    #[test]
+    fn the_integer_floor_is_floor_for_every_kind_of_value() {
+        let mut s = Sampler::from_seed(3);
+        let mut values = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            1.5,
+            -1.5,
+            8_388_607.5,
+            -8_388_607.5,
+            8_388_608.0,
+            -8_388_609.0,
+            1e18,
+            -1e18,
+            1e30,
+            -1e30,
+            f32::MAX,
+            f32::MIN,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            1e-45,
+            -1e-45,
+        ];
+        values.extend((0..10_000).map(|_| (s.next_f32() - 0.5) * 2e4));
+        for x in values {
+            assert_eq!(floor_to_i64(x), x.floor() as i64, "{x:e}");
+        }
+    }
 
     #[test]
     fn uniform_photons_on_a_plane_give_their_density() {
