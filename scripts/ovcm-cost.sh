@@ -14,6 +14,7 @@
 # default), 128² with 262144 light paths (512²'s photons per merge disc), 512² (time only).
 #   scripts/ovcm-cost.sh [SCENE ...]        (default: cornell-box veach-bidir glossy)
 #   COST_K=2 COST_REPEATS=3 COST_CONFIGS="128 128x262144 512" scripts/ovcm-cost.sh glossy
+#   COST_ALGOS="vcm ovcm" COST_THREADS=2 COST_CALLGRIND=0 COST_CONFIGS=512 scripts/ovcm-cost.sh
 # The timed runs take COST_TIME_K steady-state iterations (default: 16 at 256² and below, where
 # two iterations last less than the spread between runs; COST_K above).
 set -euo pipefail
@@ -28,7 +29,11 @@ repeats=${COST_REPEATS:-3}
 configs=(${COST_CONFIGS:-128 128x262144 512})
 with_callgrind=${COST_CALLGRIND:-1}
 with_time=${COST_TIME:-1}
-algos=(vcm vcm-split ovcm vcm-star)
+# COST_ALGOS="vcm ovcm" measures fewer algorithms (vcm first: the ratios are to it).
+algos=(${COST_ALGOS:-vcm vcm-split ovcm vcm-star})
+[ "${algos[0]}" = vcm ] || { echo "ovcm-cost: COST_ALGOS must start with vcm" >&2; exit 1; }
+# COST_THREADS="2" times only that thread count.
+thread_counts=(${COST_THREADS:-1 2})
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
 if [ "$with_callgrind" = 1 ] && ! command -v valgrind >/dev/null; then
     echo "ovcm-cost: valgrind is needed for the instruction counts (apt-get install valgrind," \
@@ -91,7 +96,7 @@ PY
         fi
         [ "$with_time" = 1 ] || continue
         time_k=${COST_TIME_K:-$([[ ${config%%x*} -le 256 ]] && echo 16 || echo "$k")}
-        for threads in 1 2; do
+        for threads in "${thread_counts[@]}"; do
             # Interleaved: every repeat runs each algorithm once, in turn.
             declare -A best=()
             for _ in $(seq "$repeats"); do
