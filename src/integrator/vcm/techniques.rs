@@ -2,7 +2,7 @@
 //! (t = 1), connections to the pixel's light sub-path, and merges with nearby photons.
 
 use super::shadow_batch::ShadowBatch;
-use super::vertex::{LightBsdfs, SubPath};
+use super::vertex::{LightBsdfs, LightEnd, SubPath};
 use super::view_path::ViewVertex;
 use super::weights::{EmitterHit, EnvironmentHit, Link, MergeSample, NextEvent, Weights};
 use super::Photon;
@@ -121,13 +121,20 @@ impl<W: Weights> VcmPass<'_, W> {
         let Some((chunk, info)) = self.light_path(light_path) else { return Rgb::ZERO };
         let path = &chunk.vertices[info.start as usize..info.end as usize];
         let mut sum = Rgb::ZERO;
-        let mut batch = self.engine.settings.connection_packets.then(ShadowBatch::default);
+        let settings = &self.engine.settings;
+        // Read once per view vertex, not per light vertex: the longest light sub-path this
+        // vertex can join (none: no light vertex can), and whether a technique filter is set.
+        let Some(max_light_length) = settings.max_depth.checked_sub(state.path_length + 1) else {
+            return Rgb::ZERO;
+        };
+        let mut batch = settings.connection_packets.then(ShadowBatch::default);
+        let filtered = settings.technique.is_some() || settings.path_length.is_some();
         for (i, v) in path.iter().enumerate() {
             // Vertices are stored in order of path length.
-            if v.path_length + 1 + state.path_length > self.engine.settings.max_depth {
+            if v.path_length > max_light_length {
                 break;
             }
-            if !self.keeps(state.path_length + 1, v.path_length + 1) {
+            if filtered && !self.keeps(state.path_length + 1, v.path_length + 1) {
                 continue;
             }
             let to_light = v.position - surface.point;
@@ -151,7 +158,7 @@ impl<W: Weights> VcmPass<'_, W> {
             let camera_pdf_a = camera_eval.pdf_w_fwd * cos_light / d2;
             let light_pdf_a = light_eval.pdf_w_fwd * cos_camera / d2;
             let unweighted = camera_eval.f * light_eval.f * v.throughput * geometry;
-            if unweighted == Rgb::ZERO || !unweighted.is_finite() {
+            if !contributes(unweighted) {
                 continue;
             }
             let shadow = surface.shadow_ray_to(v.position, Some(v.geometric_normal));
@@ -161,8 +168,16 @@ impl<W: Weights> VcmPass<'_, W> {
             if batch.is_none() && self.scene.occluded(&shadow) {
                 continue;
             }
+            // The constant-cost weights read the light vertex's partial sums alone (its
+            // sub-path's densities and prepared side are for the evaluators that keep them):
+            // no look-up into the chunk's side stores.
+            let joined = if W::KEEPS_DENSITIES {
+                chunk.end(info, info.start as usize + i)
+            } else {
+                LightEnd { vertex: v, path: &[], info, prepared: None }
+            };
             let link = Link {
-                joined: chunk.end(info, info.start as usize + i),
+                joined,
                 distance,
                 camera_fwd_w: camera_eval.pdf_w_fwd,
                 camera_fwd_a: camera_pdf_a,
@@ -173,7 +188,7 @@ impl<W: Weights> VcmPass<'_, W> {
             };
             let weight = self.weights.connection(at, &link, scratch);
             let contribution = unweighted * weight;
-            if !contribution.is_finite() {
+            if !finite(contribution) {
                 continue;
             }
             match batch.as_mut() {
@@ -220,5 +235,54 @@ impl<W: Weights> VcmPass<'_, W> {
             })
         });
         sum * k.vm_normalization
+    }
+}
+
+/// Whether every channel of `c` is finite: `c − c` is zero in a finite channel and NaN in an
+/// infinite or NaN one, so the sum is zero exactly when all three are finite. `Vec3::is_finite`
+/// is three tests that LLVM turns into integer compares of the bits and branches.
+#[inline]
+#[allow(clippy::eq_op)] // `c - c` on purpose: zero exactly when `c` is finite
+fn finite(c: Rgb) -> bool {
+    (c - c).element_sum() == 0.0
+}
+
+/// Whether `c` is finite and not zero in every channel: what a connection needs to be worth a
+/// shadow ray (`c != 0 && c.is_finite()`, in fewer instructions).
+#[inline]
+fn contributes(c: Rgb) -> bool {
+    finite(c) && c.cmpne(Rgb::ZERO).any()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{contributes, finite};
+    use crate::spectrum::Rgb;
+
+    /// The cheap tests decide as glam's `is_finite` and `!= ZERO` do, edge cases included.
+    #[test]
+    fn finiteness_tests_agree_with_glam() {
+        let values = [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            f32::MIN_POSITIVE,
+            1e-45,
+            f32::MAX,
+            f32::MIN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        for &x in &values {
+            for &y in &values {
+                for &z in &values {
+                    let c = Rgb::new(x, y, z);
+                    assert_eq!(finite(c), c.is_finite(), "{c:?}");
+                    assert_eq!(contributes(c), c != Rgb::ZERO && c.is_finite(), "{c:?}");
+                }
+            }
+        }
     }
 }
