@@ -24,7 +24,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::image::Image;
-use crate::spectrum::Rgb;
+use crate::spectrum::{all_finite, Rgb};
 
 /// Errors from combining films.
 #[derive(Debug, Error, Clone, PartialEq, Eq)]
@@ -76,14 +76,6 @@ pub struct Film {
 /// Pixels per parallel task of [`Film::add_iteration`]: a few thousand, so that the tasks
 /// outweigh rayon's scheduling.
 const FILM_CHUNK: usize = 4096;
-
-/// Whether every channel is finite, without a branch per channel: `x − x` is 0 for a finite
-/// `x` and NaN for an infinity or a NaN, and a NaN makes the sum NaN.
-#[inline]
-#[allow(clippy::eq_op)] // `c - c` is the test
-fn finite(c: Rgb) -> bool {
-    (c - c).element_sum() == 0.0
-}
 
 fn pixel_count(width: u32, height: u32) -> usize {
     width as usize * height as usize
@@ -172,7 +164,7 @@ impl Film {
                     // them, and to the combined estimate, would change nothing.
                     None => {
                         for (((sum, sum_sq), count), &camera) in pixels.zip(estimates) {
-                            if !finite(camera) {
+                            if !all_finite(camera) {
                                 skipped += 1;
                                 continue;
                             }
@@ -187,7 +179,7 @@ impl Film {
                         for ((((sum, sum_sq), count), splat_sum), (&camera, &splat)) in
                             pixels.zip(splats).map(|((p, e), s)| (p, (e, s)))
                         {
-                            if !finite(camera) || !finite(splat) {
+                            if !all_finite(camera) || !all_finite(splat) {
                                 skipped += 1;
                                 continue;
                             }

@@ -11,7 +11,7 @@ use crate::embree::Ray;
 use crate::material::TransportMode;
 use crate::mis::sub_path::SubPathDensities;
 use crate::sampling::Sampler;
-use crate::spectrum::Rgb;
+use crate::spectrum::{all_finite, Rgb};
 use crate::timing::{self as profile, Kind};
 
 impl<W: Weights> VcmPass<'_, W> {
@@ -188,7 +188,7 @@ impl<W: Weights> VcmPass<'_, W> {
             };
             let weight = self.weights.connection(at, &link, scratch);
             let contribution = unweighted * weight;
-            if !finite(contribution) {
+            if !all_finite(contribution) {
                 continue;
             }
             match batch.as_mut() {
@@ -238,25 +238,17 @@ impl<W: Weights> VcmPass<'_, W> {
     }
 }
 
-/// Whether every channel of `c` is finite: `c − c` is zero in a finite channel and NaN in an
-/// infinite or NaN one, so the sum is zero exactly when all three are finite. `Vec3::is_finite`
-/// is three tests that LLVM turns into integer compares of the bits and branches.
-#[inline]
-#[allow(clippy::eq_op)] // `c - c` on purpose: zero exactly when `c` is finite
-fn finite(c: Rgb) -> bool {
-    (c - c).element_sum() == 0.0
-}
-
 /// Whether `c` is finite and not zero in every channel: what a connection needs to be worth a
 /// shadow ray (`c != 0 && c.is_finite()`, in fewer instructions).
 #[inline]
 fn contributes(c: Rgb) -> bool {
-    finite(c) && c.cmpne(Rgb::ZERO).any()
+    all_finite(c) && c.cmpne(Rgb::ZERO).any()
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{contributes, finite};
+    use super::{all_finite, contributes};
+
     use crate::spectrum::Rgb;
 
     /// The cheap tests decide as glam's `is_finite` and `!= ZERO` do, edge cases included.
@@ -279,7 +271,7 @@ mod tests {
             for &y in &values {
                 for &z in &values {
                     let c = Rgb::new(x, y, z);
-                    assert_eq!(finite(c), c.is_finite(), "{c:?}");
+                    assert_eq!(all_finite(c), c.is_finite(), "{c:?}");
                     assert_eq!(contributes(c), c != Rgb::ZERO && c.is_finite(), "{c:?}");
                 }
             }
