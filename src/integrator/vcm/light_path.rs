@@ -81,6 +81,9 @@ impl SplatBands {
         self.band_pixels = band_pixels(pixels) as u32;
     }
 
+    // Always inlined: with the cheaper tests in `splat_to_camera` LLVM keeps this out of line
+    // (`#[inline]` does not change that), and the call costs about as much as the push.
+    #[inline(always)]
     fn push(&mut self, pixel: u32, value: Rgb) {
         self.bands[(pixel / self.band_pixels) as usize].push((pixel, value));
     }
@@ -98,6 +101,17 @@ pub(super) fn add_splats(chunks: &[LightChunk], image: &mut [Rgb]) {
             }
         }
     });
+}
+
+/// Whether `c` is finite and not zero in every channel (`c != 0 && c.is_finite()`): `c − c`
+/// is zero in a finite channel and NaN otherwise, so its sum is zero exactly when all three
+/// are finite, and one vector compare says whether any is non-zero. glam's tests are a compare
+/// and a branch per channel, twice per splat. (The same test as `techniques.rs`' `contributes`,
+/// which is private to connections.)
+#[inline]
+#[allow(clippy::eq_op)] // `c - c` on purpose: zero exactly when `c` is finite
+fn contributes(c: Rgb) -> bool {
+    (c - c).element_sum() == 0.0 && c.cmpne(Rgb::ZERO).any()
 }
 
 impl<W: Weights> VcmPass<'_, W> {
@@ -362,7 +376,7 @@ impl<W: Weights> VcmPass<'_, W> {
         let pixel_pdf_w = camera.pdf_w(-dir) * camera.pixel_count() as f32;
         let camera_pdf_a = pixel_pdf_w * cos_to_camera / d2;
         let unweighted = v.throughput * f * (camera_pdf_a / self.k.light_path_count);
-        if unweighted == Rgb::ZERO || !unweighted.is_finite() {
+        if !contributes(unweighted) {
             return;
         }
         rays.shadow += 1;
@@ -385,12 +399,45 @@ impl<W: Weights> VcmPass<'_, W> {
             _ => 1.0,
         };
         let contribution = unweighted * w;
-        if contribution == Rgb::ZERO || !contribution.is_finite() {
+        if !contributes(contribution) {
             return;
         }
         let (x, y) = (raster.x as u32, raster.y as u32);
         if x < camera.width && y < camera.height {
             splats.push(y * camera.width + x, contribution);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::contributes;
+    use crate::spectrum::Rgb;
+
+    /// The splat's cheap test decides as glam's `!= ZERO && is_finite` does, edge cases
+    /// included.
+    #[test]
+    fn splat_test_agrees_with_glam() {
+        let values = [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            f32::MIN_POSITIVE,
+            1e-45,
+            f32::MAX,
+            f32::MIN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        for &x in &values {
+            for &y in &values {
+                for &z in &values {
+                    let c = Rgb::new(x, y, z);
+                    assert_eq!(contributes(c), c != Rgb::ZERO && c.is_finite(), "{c:?}");
+                }
+            }
         }
     }
 }
