@@ -13,7 +13,7 @@ use crate::mis::prepared_side::{PathSteps, Predecessor, PreparedSide};
 use crate::mis::vcm_sums::PartialSums;
 use crate::sampling::Sampler;
 use crate::scene::SurfaceHit;
-use crate::spectrum::Rgb;
+use crate::spectrum::{contributes, Rgb};
 use rayon::iter::{IndexedParallelIterator, ParallelIterator};
 use rayon::slice::ParallelSliceMut;
 
@@ -101,17 +101,6 @@ pub(super) fn add_splats(chunks: &[LightChunk], image: &mut [Rgb]) {
             }
         }
     });
-}
-
-/// Whether `c` is finite and not zero in every channel (`c != 0 && c.is_finite()`): `c − c`
-/// is zero in a finite channel and NaN otherwise, so its sum is zero exactly when all three
-/// are finite, and one vector compare says whether any is non-zero. glam's tests are a compare
-/// and a branch per channel, twice per splat. (The same test as `techniques.rs`' `contributes`,
-/// which is private to connections.)
-#[inline]
-#[allow(clippy::eq_op)] // `c - c` on purpose: zero exactly when `c` is finite
-fn contributes(c: Rgb) -> bool {
-    (c - c).element_sum() == 0.0 && c.cmpne(Rgb::ZERO).any()
 }
 
 impl<W: Weights> VcmPass<'_, W> {
@@ -405,39 +394,6 @@ impl<W: Weights> VcmPass<'_, W> {
         let (x, y) = (raster.x as u32, raster.y as u32);
         if x < camera.width && y < camera.height {
             splats.push(y * camera.width + x, contribution);
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::contributes;
-    use crate::spectrum::Rgb;
-
-    /// The splat's cheap test decides as glam's `!= ZERO && is_finite` does, edge cases
-    /// included.
-    #[test]
-    fn splat_test_agrees_with_glam() {
-        let values = [
-            0.0,
-            -0.0,
-            1.0,
-            -2.5,
-            f32::MIN_POSITIVE,
-            1e-45,
-            f32::MAX,
-            f32::MIN,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::NAN,
-        ];
-        for &x in &values {
-            for &y in &values {
-                for &z in &values {
-                    let c = Rgb::new(x, y, z);
-                    assert_eq!(contributes(c), c != Rgb::ZERO && c.is_finite(), "{c:?}");
-                }
-            }
         }
     }
 }

@@ -11,7 +11,7 @@ use crate::embree::Ray;
 use crate::material::TransportMode;
 use crate::mis::sub_path::SubPathDensities;
 use crate::sampling::Sampler;
-use crate::spectrum::{all_finite, Rgb};
+use crate::spectrum::{all_finite, contributes, Rgb};
 use crate::timing::{self as profile, Kind};
 
 impl<W: Weights> VcmPass<'_, W> {
@@ -235,46 +235,5 @@ impl<W: Weights> VcmPass<'_, W> {
             })
         });
         sum * k.vm_normalization
-    }
-}
-
-/// Whether `c` is finite and not zero in every channel: what a connection needs to be worth a
-/// shadow ray (`c != 0 && c.is_finite()`, in fewer instructions).
-#[inline]
-fn contributes(c: Rgb) -> bool {
-    all_finite(c) && c.cmpne(Rgb::ZERO).any()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::{all_finite, contributes};
-
-    use crate::spectrum::Rgb;
-
-    /// The cheap tests decide as glam's `is_finite` and `!= ZERO` do, edge cases included.
-    #[test]
-    fn finiteness_tests_agree_with_glam() {
-        let values = [
-            0.0,
-            -0.0,
-            1.0,
-            -2.5,
-            f32::MIN_POSITIVE,
-            1e-45,
-            f32::MAX,
-            f32::MIN,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::NAN,
-        ];
-        for &x in &values {
-            for &y in &values {
-                for &z in &values {
-                    let c = Rgb::new(x, y, z);
-                    assert_eq!(all_finite(c), c.is_finite(), "{c:?}");
-                    assert_eq!(contributes(c), c != Rgb::ZERO && c.is_finite(), "{c:?}");
-                }
-            }
-        }
     }
 }
