@@ -136,7 +136,7 @@ pub fn check(settings: &RenderSettings) -> Result<(), Unsupported> {
         }
     }
     let weighting = weighting(settings);
-    if !weighting.evaluator.evaluates(weighting.rule.kind()) {
+    if !weighting.evaluator.weighs(weighting.rule) {
         let evaluator = weighting.evaluator.name();
         return Err(Unsupported::Evaluator { evaluator, rule: weighting.rule.kind() });
     }

@@ -46,6 +46,12 @@ impl Evaluator {
         }
     }
 
+    /// Whether this evaluator can weigh `rule` with its parameters: a rule of a kind it
+    /// evaluates, and OVCM's windowed footprints only on full paths.
+    pub fn weighs(self, rule: ReuseRule) -> bool {
+        self.evaluates(rule.kind()) && (self == Evaluator::FullPath || !rule.needs_full_paths())
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Evaluator::PartialSums => "partial sums",
@@ -309,6 +315,8 @@ mod tests {
         let windowed = ReuseParameters { window: 1, ..PARAMETERS };
         let rule = ReuseKind::Footprint.rule(&windowed);
         assert!(rule.needs_full_paths() && !rule.prepares_sides());
+        assert!(Evaluator::FullPath.weighs(rule) && !Evaluator::Split.weighs(rule));
+        assert!(Evaluator::Split.weighs(ReuseKind::Footprint.rule(&PARAMETERS)));
         assert!(!ReuseKind::Footprint.rule(&PARAMETERS).needs_full_paths());
         let reuse = rule.for_iteration(1024.0, 1e-3);
         assert_eq!(reuse.merge_count(), None, "the split evaluator cannot count them");

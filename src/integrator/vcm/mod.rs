@@ -261,7 +261,7 @@ impl Vcm {
     /// the reuse rule).
     pub fn new(settings: VcmSettings, scene: &Scene) -> Result<Vcm, Unsupported> {
         let Weighting { rule, evaluator } = settings.weighting;
-        if !evaluator.evaluates(rule.kind()) {
+        if !evaluator.weighs(rule) {
             return Err(Unsupported::Evaluator { evaluator: evaluator.name(), rule: rule.kind() });
         }
         let mode = settings.mode;

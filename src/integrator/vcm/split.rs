@@ -201,7 +201,8 @@ impl SplitWeights {
     fn new(engine: &Vcm, k: &IterationConstants) -> SplitWeights {
         let reuse = &k.reuse;
         let light_paths = reuse.light_paths as f64;
-        // `None` only for the correlation rules, which `Vcm::new` refuses with this evaluator.
+        // `None` only for the correlation rules and OVCM's windowed footprints, which
+        // `Vcm::new` refuses with this evaluator (`Evaluator::weighs`).
         let count = reuse.merge_count().unwrap_or(MergeCount::Uniform(light_paths));
         let mut view_rule = view_side_rule(engine.techniques, light_paths);
         // VCM* weights its prefix sums by the photon density; the others do not.
