@@ -14,7 +14,7 @@ use std::ffi::{c_char, c_void, CStr};
 use std::fmt;
 use std::sync::Mutex;
 
-use glam::{Vec3, Vec3A, Vec4};
+use glam::{Vec3, Vec4};
 
 #[cfg(not(feature = "embree4"))]
 mod sys {
@@ -390,11 +390,17 @@ unsafe impl Send for Scene {}
 unsafe impl Sync for Scene {}
 
 /// A ray segment: points `origin + t * direction` for `t` in `[t_near, t_far]`.
+///
+/// Laid out as Embree's `RTCRay` begins, each vector followed by a float (`org`, `tnear`,
+/// `dir`, then `time` where this has `t_far`): [`Ray::is_traceable`] tests each half with one
+/// 4-wide load, and the query copies it into an `RTCRay` in two, instead of gathering the
+/// floats one by one.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
 pub struct Ray {
     pub origin: Vec3,
-    pub direction: Vec3,
     pub t_near: f32,
+    pub direction: Vec3,
     pub t_far: f32,
 }
 
@@ -418,11 +424,18 @@ impl Ray {
     /// assertions), so a degenerate scene must not reach it with one.
     pub fn is_traceable(&self) -> bool {
         // Without short-circuits: one SIMD test instead of a branch per component (this runs
-        // on every ray).
-        let bound = Vec3A::splat(MAX_RAY_COMPONENT);
-        let within = Vec3A::from(self.origin).abs().cmple(bound)
-            & Vec3A::from(self.direction).abs().cmple(bound);
-        within.all() & !self.t_near.is_nan() & !self.t_far.is_nan()
+        // on every ray). Each half of the ray (a vector and the float after it) in one
+        // 4-wide test: `|t| <= ∞` is false exactly for a NaN `t`.
+        let bound =
+            Vec4::new(MAX_RAY_COMPONENT, MAX_RAY_COMPONENT, MAX_RAY_COMPONENT, f32::INFINITY);
+        let (o, d) = self.halves();
+        (o.abs().cmple(bound) & d.abs().cmple(bound)).all()
+    }
+
+    /// `(origin, t_near)` and `(direction, t_far)`, each as one vector.
+    #[inline]
+    fn halves(&self) -> (Vec4, Vec4) {
+        (self.origin.extend(self.t_near), self.direction.extend(self.t_far))
     }
 }
 
