@@ -72,10 +72,15 @@ fn offset_scale(point: Vec3A) -> f32 {
 /// needs two (a pair and a single): the operations are the same IEEE ones lane by lane and
 /// glam's `Vec3A::dot` adds `(x + y) + z` as `Vec3::dot` does, so the bits are those of the
 /// `Vec3` arithmetic.
+///
+/// The side is applied by flipping the sign bit of the scale, which is what `-scale` does
+/// (IEEE negation), in two SIMD instructions where the `if` became a compare-and-blend of
+/// five.
 #[inline]
 fn offset_towards(point: Vec3A, normal: Vec3A, towards: Vec3A) -> Vec3A {
     let scale = offset_scale(point);
-    point + normal * if normal.dot(towards) >= 0.0 { scale } else { -scale }
+    let flip = if normal.dot(towards) >= 0.0 { 0 } else { 0x8000_0000 };
+    point + normal * f32::from_bits(scale.to_bits() ^ flip)
 }
 
 /// `v` scaled to unit length, or `fallback` when the reciprocal length is not finite and
