@@ -291,3 +291,48 @@ fn instances_report_their_id_and_the_prototypes_ids_and_normal() {
     assert!(hits.iter().all(|h| h.is_some_and(|h| h.instance_id == Some(1))));
     assert!(scene.occluded(&Ray::segment(Vec3::new(10.25, 0.5, 2.0), Vec3::NEG_Z, 3.0)));
 }
+
+/// `is_traceable`'s two 4-wide tests are the component-wise rule: origin and direction
+/// components within `MAX_RAY_COMPONENT`, `t_near` and `t_far` anything but NaN (infinities
+/// included), whichever float holds the bad value.
+#[test]
+fn is_traceable_is_the_componentwise_rule() {
+    let just_over = f32::from_bits(MAX_RAY_COMPONENT.to_bits() + 1);
+    let values = [
+        0.0,
+        -0.0,
+        1.0,
+        -1.0,
+        MAX_RAY_COMPONENT,
+        -MAX_RAY_COMPONENT,
+        just_over,
+        -2.0e19,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NAN,
+        -f32::NAN,
+    ];
+    let mut refused = 0;
+    for &a in &values {
+        for &b in &values {
+            for lane in 0..8 {
+                let mut f = [0.5f32; 8];
+                f[lane] = a;
+                f[(lane + 3) % 8] = b;
+                let ray = Ray {
+                    origin: Vec3::new(f[0], f[1], f[2]),
+                    t_near: f[3],
+                    direction: Vec3::new(f[4], f[5], f[6]),
+                    t_far: f[7],
+                };
+                let within = |x: f32| x.abs() <= MAX_RAY_COMPONENT;
+                let expected = [f[0], f[1], f[2], f[4], f[5], f[6]].into_iter().all(within)
+                    && !f[3].is_nan()
+                    && !f[7].is_nan();
+                assert_eq!(ray.is_traceable(), expected, "{ray:?}");
+                refused += !expected as u32;
+            }
+        }
+    }
+    assert!(refused > 100, "{refused}");
+}
