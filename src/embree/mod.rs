@@ -443,18 +443,22 @@ impl Ray {
 pub const MAX_RAY_COMPONENT: f32 = 1.844e18;
 
 /// The closest intersection of a ray.
+///
+/// Its first fields in the order of Embree's `RTCHit` (`Ng`, `u`, `v`, `primID`, `geomID`), so
+/// that they are copied from a single ray's hit in two 16-byte moves.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
 pub struct Hit {
-    /// Ray parameter of the hit.
-    pub t: f32,
-    pub geometry_id: u32,
-    pub primitive_id: u32,
-    /// Embree's barycentric coordinates (weights of vertices 1 and 2 for triangles).
-    pub u: f32,
-    pub v: f32,
     /// Unnormalised geometric normal (Embree's `Ng`; for triangles `(v1 - v0) x (v2 - v0)`),
     /// in the instanced scene's space for a hit inside an instance.
     pub normal: Vec3,
+    /// Embree's barycentric coordinates (weights of vertices 1 and 2 for triangles).
+    pub u: f32,
+    pub v: f32,
+    pub primitive_id: u32,
+    pub geometry_id: u32,
+    /// Ray parameter of the hit.
+    pub t: f32,
     /// The instance's geometry id in the top-level scene, for a hit inside an instance
     /// (then `geometry_id` and `primitive_id` are the prototype's).
     pub instance_id: Option<u32>,
