@@ -217,18 +217,7 @@ impl<W: Weights> VcmPass<'_, W> {
 
             let material = &self.scene.materials[hit.material as usize];
             let bsdf = Bsdf::new(material, hit.shading_normal, hit.geometric_normal).with_wo(wo);
-            let vertex = LightVertex {
-                position: hit.point,
-                shading_normal: hit.shading_normal,
-                geometric_normal: hit.geometric_normal,
-                material: hit.material,
-                wo,
-                throughput: state.throughput,
-                path_length: state.path_length,
-                delta: bsdf.is_delta(),
-                sums: state.sums,
-                path,
-            };
+            let delta = bsdf.is_delta();
             recorder.light_vertex(
                 &mut out.densities,
                 || SubPathDensities {
@@ -244,37 +233,53 @@ impl<W: Weights> VcmPass<'_, W> {
                     rev_a: 0.0,
                     distance_prev: hit.distance,
                     cos_prev: state.pending_cos,
-                    delta: vertex.delta,
+                    delta,
                     photon_density: 0.0, // set once the iteration's photons are counted
                     ..SubPathDensities::default()  // the recorder grows the footprint
                 },
                 !per_area,
             );
-            if vertex.connectable() {
-                out.vertices.push(vertex);
+            // Every vertex past the source that is not a delta is stored (connections and merges
+            // use it), and light tracing reads it from the store: built in place, it is not
+            // copied there.
+            if !delta {
+                out.vertices.push(LightVertex {
+                    position: hit.point,
+                    shading_normal: hit.shading_normal,
+                    geometric_normal: hit.geometric_normal,
+                    material: hit.material,
+                    wo,
+                    throughput: state.throughput,
+                    path_length: state.path_length,
+                    delta,
+                    sums: state.sums,
+                    path,
+                });
                 self.weights.prepare_light_vertex(out, &info, start);
-            }
-            if !vertex.delta && !self.defers_light_tracing() && self.light_traces(&vertex) {
-                let LightChunk {
-                    densities,
-                    splats,
-                    rays,
-                    vertices,
-                    photon_sides,
-                    predecessors,
-                    ..
-                } = &mut *out;
-                // The side just prepared, if the vertex was stored and the weights prepare
-                // sides (they follow the stored vertices one for one).
-                let prepared = match photon_sides.last() {
-                    Some(side) if vertex.connectable() && photon_sides.len() == vertices.len() => {
-                        Some((side, &predecessors[..]))
+                if !self.defers_light_tracing() && self.light_traces(state.path_length) {
+                    let LightChunk {
+                        densities,
+                        splats,
+                        rays,
+                        vertices,
+                        photon_sides,
+                        predecessors,
+                        ..
+                    } = &mut *out;
+                    // The side just prepared, if the weights prepare sides (they follow the
+                    // stored vertices one for one).
+                    let prepared = match photon_sides.last() {
+                        Some(side) if photon_sides.len() == vertices.len() => {
+                            Some((side, &predecessors[..]))
+                        }
+                        _ => None,
+                    };
+                    if let Some(vertex) = vertices.last() {
+                        let path = &densities[start..];
+                        let joined = LightEnd { vertex, path, info: &info, prepared };
+                        self.splat_vertex_to_camera(joined, &bsdf, (splats, rays), &mut *scratch);
                     }
-                    _ => None,
-                };
-                let path = &densities[start..];
-                let joined = LightEnd { vertex: &vertex, path, info: &info, prepared };
-                self.splat_vertex_to_camera(joined, &bsdf, (splats, rays), &mut *scratch);
+                }
             }
             if state.path_length + 2 > engine.settings.max_depth {
                 break;
@@ -290,12 +295,12 @@ impl<W: Weights> VcmPass<'_, W> {
         info
     }
 
-    /// Whether light vertex `v` is connected to the camera (s = 1).
-    fn light_traces(&self, v: &LightVertex) -> bool {
+    /// Whether a light vertex of `path_length` segments is connected to the camera (s = 1).
+    fn light_traces(&self, path_length: u32) -> bool {
         let engine = self.engine;
         (engine.use_vc || engine.light_trace_only)
-            && v.path_length < engine.settings.max_depth
-            && self.keeps(1, v.path_length + 1)
+            && path_length < engine.settings.max_depth
+            && self.keeps(1, path_length + 1)
     }
 
     /// Whether light tracing waits for the iteration's photon densities. VCM\*'s reuse
@@ -312,7 +317,7 @@ impl<W: Weights> VcmPass<'_, W> {
     pub(super) fn light_trace_stored(&self, chunk: &mut LightChunk) {
         let LightChunk { vertices, densities, paths, splats, rays, .. } = chunk;
         let scratch = &mut W::Scratch::default();
-        for v in vertices.iter().filter(|v| self.light_traces(v)) {
+        for v in vertices.iter().filter(|v| self.light_traces(v.path_length)) {
             let info = &paths[v.path as usize % LIGHT_CHUNK];
             let source = info.densities as usize;
             let path = &densities[source..=source + v.path_length as usize];

@@ -41,7 +41,7 @@ use crate::photon::density::PhotonDensity;
 use crate::photon::KdTree;
 use crate::sampling::{russian_roulette, Sampler, Stream};
 use crate::scene::{Scene, SurfaceHit};
-use crate::spectrum::Rgb;
+use crate::spectrum::{contributes, Rgb};
 use crate::timing::{self as profile, Kind};
 use general_path::FullPathWeights;
 use glam::Vec3;
@@ -243,6 +243,10 @@ fn is_positive(x: f32) -> bool {
 /// (path `p` is in chunk `p / LIGHT_CHUNK`), so the store does not depend on the number of
 /// threads.
 const LIGHT_CHUNK: usize = 256;
+
+/// At least this many photons are made in parallel (fewer cost less than the parallel
+/// collect's own work).
+const PARALLEL_PHOTONS: usize = 1 << 14;
 
 /// Per-iteration constants.
 #[derive(Debug, Clone, Copy)]
@@ -447,12 +451,27 @@ impl Vcm {
             let (chunks, weights) = (&pass.chunks, &pass.weights);
             profile::time(Kind::PhotonMapBuild, || {
                 photons.clear();
-                photons.par_extend(chunks.par_iter().enumerate().flat_map_iter(|(c, chunk)| {
-                    let count = chunk.vertices.len() as u32;
-                    (0..count).map(move |index| {
-                        weights.photon(chunk, VertexRef { chunk: c as u32, index })
-                    })
-                }));
+                let total: usize = chunks.iter().map(|chunk| chunk.vertices.len()).sum();
+                if total >= PARALLEL_PHOTONS {
+                    photons.par_extend(chunks.par_iter().enumerate().flat_map_iter(
+                        |(c, chunk)| {
+                            let count = chunk.vertices.len() as u32;
+                            (0..count).map(move |index| {
+                                weights.photon(chunk, VertexRef { chunk: c as u32, index })
+                            })
+                        },
+                    ));
+                } else {
+                    // Serially, chunk by chunk, each an extend of known length: no partial
+                    // vectors allocated, grown and appended as the parallel collect makes.
+                    photons.reserve(total);
+                    for (c, chunk) in chunks.iter().enumerate() {
+                        let count = chunk.vertices.len() as u32;
+                        photons.extend((0..count).map(|index| {
+                            weights.photon(chunk, VertexRef { chunk: c as u32, index })
+                        }));
+                    }
+                }
                 profile::count_items(Kind::PhotonMapBuild, photons.len() as u64);
                 tree.build_with(&mut photons, |p| pass_vertex(chunks, p.vertex()).position);
             });
@@ -537,6 +556,9 @@ impl<W: Weights> VcmPass<'_, W> {
             && settings.path_length.is_none_or(|length| s + t == length + 1)
     }
 
+    // Inlined: set up in the caller, the BSDF is built where it is kept (a connection's
+    // `LightBsdfs` slot) instead of returned through a temporary and copied there.
+    #[inline(always)]
     fn light_bsdf(&self, v: &LightVertex) -> LocalBsdf<'_> {
         let material = &self.scene.materials[v.material as usize];
         Bsdf::new(material, v.shading_normal, v.geometric_normal).with_wo(v.wo)
@@ -574,7 +596,8 @@ impl<W: Weights> VcmPass<'_, W> {
         let survival =
             russian_roulette(state.path_length, weight / sample.radiance_scale, sampler)?;
         state.throughput /= survival;
-        if !state.throughput.is_finite() || state.throughput == Rgb::ZERO {
+        // `contributes`: the same decision as `!is_finite() || == ZERO`, in fewer tests.
+        if !contributes(state.throughput) {
             return None;
         }
         state.path_length += 1;

@@ -53,13 +53,6 @@ pub struct LightVertex {
     pub path: u32,
 }
 
-impl LightVertex {
-    /// Whether connections and merges can use this vertex.
-    pub(super) fn connectable(&self) -> bool {
-        self.path_length > 0 && !self.delta
-    }
-}
-
 /// The BSDFs of the light sub-path a camera sample connects to, each set up the first time a
 /// connection needs it: every vertex of the view sub-path connects to the same light
 /// vertices, and would otherwise rebuild their frames and lobes for each connection. Enough
