@@ -284,13 +284,12 @@ impl<W: Weights> VcmPass<'_, W> {
             if state.path_length + 2 > engine.settings.max_depth {
                 break;
             }
-            let Some((next, rev_w)) =
-                self.scatter(&bsdf, &hit, &mut state, TransportMode::Importance, sampler)
+            let mode = TransportMode::Importance;
+            let Some(rev_w) = self.scatter((&bsdf, &hit), &mut state, mode, sampler, &mut ray)
             else {
                 break;
             };
             recorder.light_scattered(&mut out.densities, start, rev_w, &info);
-            ray = next;
         }
         info
     }

@@ -565,16 +565,18 @@ impl<W: Weights> VcmPass<'_, W> {
     }
 
     /// Samples the next direction and updates the partial sums [tech. rep. (34)-(36)];
-    /// returns the next ray and the reverse density of the sample (of the direction back
-    /// to the predecessor), or `None` when the path ends.
+    /// sets `ray` to the next ray and returns the reverse density of the sample (of the
+    /// direction back to the predecessor), or `None` when the path ends (`ray` is then
+    /// unchanged). The ray is written in place rather than returned: the walks keep it in one
+    /// place, and an `Option<(Ray, f32)>` goes through memory and is copied there.
     fn scatter(
         &self,
-        bsdf: &LocalBsdf,
-        hit: &SurfaceHit,
+        (bsdf, hit): (&LocalBsdf, &SurfaceHit),
         state: &mut SubPath,
         mode: TransportMode,
         sampler: &mut Sampler,
-    ) -> Option<(Ray, f32)> {
+        ray: &mut Ray,
+    ) -> Option<f32> {
         let u_lobe = sampler.next_f32();
         let sample = bsdf.sample(u_lobe, sampler.next_2d(), mode)?;
         if !is_positive(sample.pdf_w_fwd) {
@@ -603,7 +605,8 @@ impl<W: Weights> VcmPass<'_, W> {
         state.path_length += 1;
         state.pending_pdf_w = sample.pdf_w_fwd;
         state.pending_cos = cos_out;
-        Some((hit.spawn(sample.wi), sample.pdf_w_rev))
+        *ray = hit.spawn(sample.wi);
+        Some(sample.pdf_w_rev)
     }
 }
 

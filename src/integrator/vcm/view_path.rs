@@ -63,13 +63,12 @@ impl<W: Weights> VcmPass<'_, W> {
             if !visitor.vertex(&at, sampler, rays) || state.path_length >= max_depth {
                 return;
             }
-            let Some((next, rev_w)) =
-                self.scatter(&bsdf, &surface, &mut state, TransportMode::Radiance, sampler)
+            let mode = TransportMode::Radiance;
+            let Some(rev_w) = self.scatter((&bsdf, &surface), &mut state, mode, sampler, &mut ray)
             else {
                 return;
             };
             recorder.view_scattered(view, rev_w);
-            ray = next;
             rays.bounce += 1;
             hit = self.scene.intersect(&ray);
         }
