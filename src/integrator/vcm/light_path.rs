@@ -395,8 +395,14 @@ impl<W: Weights> VcmPass<'_, W> {
         if !contributes(contribution) {
             return;
         }
-        let (x, y) = (raster.x as u32, raster.y as u32);
-        if x < camera.width && y < camera.height {
+        // The bounds tested on the raster itself, then the conversions: `!(r >= w)` is
+        // `r as u32 < w` for every r, NaN included (it converts to 0), and LLVM no longer
+        // converts four lanes, each clamped, before the test.
+        let (width, height) = (camera.width as f32, camera.height as f32);
+        #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN must pass, as its conversion does
+        let inside = !(raster.x >= width) && !(raster.y >= height);
+        if inside {
+            let (x, y) = (raster.x as u32, raster.y as u32);
             splats.push(y * camera.width + x, contribution);
         }
     }
