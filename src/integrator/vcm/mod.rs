@@ -569,6 +569,9 @@ impl<W: Weights> VcmPass<'_, W> {
     /// direction back to the predecessor), or `None` when the path ends (`ray` is then
     /// unchanged). The ray is written in place rather than returned: the walks keep it in one
     /// place, and an `Option<(Ray, f32)>` goes through memory and is copied there.
+    // Inlined into the two walks: out of line, its entry and exit (six registers saved and
+    // restored, the arguments reloaded) were a quarter of its own instructions.
+    #[inline(always)]
     fn scatter(
         &self,
         (bsdf, hit): (&LocalBsdf, &SurfaceHit),
