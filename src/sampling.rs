@@ -137,6 +137,10 @@ pub fn uniform_triangle(u: Vec2) -> Vec2 {
     Vec2::new(b1, 1.0 - b0 - b1)
 }
 
+/// Up to this many bins [`Distribution1D::sample`] scans the cdf forwards instead of
+/// searching it by halves.
+const LINEAR_SEARCH_BINS: usize = 8;
+
 /// A discrete distribution over indices proportional to non-negative weights.
 #[derive(Debug, Clone, Default)]
 pub struct Distribution1D {
@@ -180,11 +184,28 @@ impl Distribution1D {
     /// An index with probability `pmf(index)`, and `u` rescaled to [0, 1) within its bin.
     #[inline]
     pub fn sample(&self, u: f32) -> (usize, f32) {
-        // First i with cdf[i + 1] > u, skipping zero-weight bins.
-        let i = self.cdf[1..].partition_point(|&c| c <= u).min(self.pmf.len() - 1);
-        let width = self.cdf[i + 1] - self.cdf[i];
+        // First i with cdf[i + 1] > u (skipping zero-weight bins), at most the last bin.
+        let cdf = &self.cdf[..];
+        let last = cdf.len() - 2;
+        let (i, lower, upper) = if last < LINEAR_SEARCH_BINS {
+            // A scene's few lights: a forward scan costs a compare per bin passed, where the
+            // binary search and its clamp cost ~20 instructions even for two bins. The cdf is
+            // non-decreasing, so `c <= u` holds on a prefix and both find the same index. The
+            // scan carries the bin's bounds along, which spares their bounds checks.
+            let (mut i, mut lower, mut upper) = (0, cdf[0], cdf[1]);
+            while i < last && upper <= u {
+                i += 1;
+                lower = upper;
+                upper = cdf[i + 1];
+            }
+            (i, lower, upper)
+        } else {
+            let i = cdf[1..].partition_point(|&c| c <= u).min(last);
+            (i, cdf[i], cdf[i + 1])
+        };
+        let width = upper - lower;
         let rescaled =
-            if width > 0.0 { ((u - self.cdf[i]) / width).clamp(0.0, 0.999_999_94) } else { 0.0 };
+            if width > 0.0 { ((u - lower) / width).clamp(0.0, 0.999_999_94) } else { 0.0 };
         (i, rescaled)
     }
 
@@ -251,6 +272,54 @@ mod tests {
             (0..n).map(|_| cosine_hemisphere(s.next_2d()).z as f64).sum::<f64>() / n as f64;
         let se = (0.5f64 - 4.0 / 9.0).sqrt() / (n as f64).sqrt();
         assert!((mean - 2.0 / 3.0).abs() < 4.0 * se, "mean {mean}");
+    }
+
+    /// The search before the forward scan, kept to check the scan against it.
+    fn binary_sample(d: &Distribution1D, u: f32) -> (usize, f32) {
+        let i = d.cdf[1..].partition_point(|&c| c <= u).min(d.pmf.len() - 1);
+        let width = d.cdf[i + 1] - d.cdf[i];
+        let rescaled =
+            if width > 0.0 { ((u - d.cdf[i]) / width).clamp(0.0, 0.999_999_94) } else { 0.0 };
+        (i, rescaled)
+    }
+
+    #[test]
+    fn distribution_sample_matches_the_binary_search_bit_for_bit() {
+        let mut weights: Vec<Vec<f32>> = vec![
+            vec![1.0],
+            vec![0.0, 1.0],
+            vec![1.0, 0.0],
+            vec![1.0, 1.0],
+            vec![1.0, 0.0, 0.0, 3.0, 0.0],
+            vec![0.0, 0.0, 2.0],
+            vec![2.0, 0.0, 0.0],
+            vec![1e-30, 1.0, 1e-30],
+            vec![1.0, f32::NAN, 1.0, -1.0, 1.0],
+            vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0],
+            vec![1.0; 8],
+            vec![1.0; 9],
+            vec![0.25, 0.25, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+        ];
+        let mut s = Sampler::from_seed(17);
+        for n in [3usize, 8, 9, 40] {
+            weights.push((0..n).map(|_| (s.next_f32() * 4.0).floor()).collect());
+        }
+        let mut us: Vec<f32> = (0..4000).map(|_| s.next_f32()).collect();
+        us.extend([0.0, -0.0, 0.25, 0.5, 0.75, 0.999_999_94, 1.0, 2.0, -1.0, f32::NAN]);
+        for w in &weights {
+            let Some(d) = Distribution1D::new(w) else { continue };
+            // Every cdf value and its neighbours: the ties.
+            let mut all = us.clone();
+            for &c in &d.cdf {
+                all.extend([c, c.next_down(), c.next_up()]);
+            }
+            for &u in &all {
+                let (i, r) = d.sample(u);
+                let (j, q) = binary_sample(&d, u);
+                assert_eq!(i, j, "weights {w:?}, u {u}");
+                assert_eq!(r.to_bits(), q.to_bits(), "weights {w:?}, u {u}");
+            }
+        }
     }
 
     #[test]

@@ -190,7 +190,9 @@ impl LightSet {
     }
 
     /// A light chosen in proportion to power, with its probability and `u` rescaled.
-    #[inline]
+    // Always inlined: called once per light sample, and out of line its four results go
+    // through memory (LLVM left it out of line with a plain `#[inline]`).
+    #[inline(always)]
     pub fn choose(&self, u: f32) -> Option<(usize, &Light, f32, f32)> {
         let selection = self.selection.as_ref()?;
         let (index, rescaled) = selection.sample(u);
