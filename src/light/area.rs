@@ -83,7 +83,9 @@ impl SphereLight {
         4.0 * PI * self.radius * self.radius
     }
 
-    #[inline]
+    // Out of line: `Light::sample_incident` is inlined into every integrator, this arm is
+    // long and rarer than the triangle's.
+    #[inline(never)]
     pub fn sample_incident(&self, reference: Vec3, u: Vec2) -> Option<LightSample> {
         let n = uniform_sphere(u);
         incident_from_point(reference, self.center + n * self.radius, n, self.area(), self.radiance)

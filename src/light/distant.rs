@@ -59,6 +59,8 @@ pub struct EnvironmentLight {
 }
 
 impl EnvironmentLight {
+    // Out of line, like the sphere light's: see `Light::sample_incident`.
+    #[inline(never)]
     pub fn sample_incident(&self, u: Vec2) -> Option<LightSample> {
         Some(LightSample {
             wi: uniform_sphere(u),

@@ -80,7 +80,10 @@ pub enum Light {
 }
 
 impl Light {
-    #[inline]
+    // Always inlined, once per light sample: out of line, its `Option<LightSample>` is
+    // written to memory and read back by the caller, and a jump table dispatches. The
+    // sphere's and the environment's arms stay calls (they are long, around a `sincosf`).
+    #[inline(always)]
     pub fn sample_incident(&self, reference: Vec3, u: Vec2) -> Option<LightSample> {
         match self {
             Light::Triangle(l) => l.sample_incident(reference, u),
