@@ -7,7 +7,7 @@ use crate::embree::Ray;
 use crate::material::{Bsdf, LocalBsdf, TransportMode};
 use crate::sampling::{russian_roulette, Sampler};
 use crate::scene::{Scene, SurfaceHit};
-use crate::spectrum::Rgb;
+use crate::spectrum::{contributes, Rgb};
 
 #[derive(Debug, Clone, Copy)]
 pub struct PathTracer {
@@ -133,7 +133,9 @@ impl PathTracer {
                 break;
             };
             throughput /= survive;
-            if !throughput.is_finite() || throughput == Rgb::ZERO {
+            // The same decision as `!is_finite() || == ZERO`, in a few vector instructions
+            // instead of glam's integer tests of each channel's bits.
+            if !contributes(throughput) {
                 break;
             }
 
