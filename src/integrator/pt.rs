@@ -57,6 +57,9 @@ impl PathTracer {
 
     /// The radiance arriving along `ray` (unit direction), whose closest hit `first` has been
     /// found already (by a packet query).
+    // Always inlined into its one caller, `PtPass::radiance`: out of line the camera ray and
+    // the first hit were copied to the stack once more for the call.
+    #[inline(always)]
     pub fn radiance(
         &self,
         scene: &Scene,
