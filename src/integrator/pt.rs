@@ -4,6 +4,7 @@
 
 use super::{CameraSample, Integrator, IterationPass, IterationStart, RayCounts};
 use crate::embree::Ray;
+use crate::light::{Light, LightSample};
 use crate::material::{Bsdf, LocalBsdf, TransportMode};
 use crate::sampling::{russian_roulette, Sampler};
 use crate::scene::{Scene, SurfaceHit};
@@ -166,9 +167,32 @@ impl PathTracer {
         let Some((_, light, pmf, _)) = scene.lights.choose(u_light) else {
             return Rgb::ZERO;
         };
-        let Some(sample) = light.sample_incident(surface.point, u) else {
-            return Rgb::ZERO;
-        };
+        // The rest is inlined once per arm, so a triangle's sample stays in registers; through
+        // one `Option<LightSample>` for all lights (the other arms are calls returning it in
+        // memory) it was stored to the stack and loaded back.
+        match light {
+            Light::Triangle(l) => match l.sample_incident(surface.point, u) {
+                Some(sample) => self.light_contribution(scene, surface, bsdf, pmf, &sample, rays),
+                None => Rgb::ZERO,
+            },
+            _ => match light.sample_incident(surface.point, u) {
+                Some(sample) => self.light_contribution(scene, surface, bsdf, pmf, &sample, rays),
+                None => Rgb::ZERO,
+            },
+        }
+    }
+
+    /// What light sample `sample`, chosen with probability `pmf`, brings to `surface`.
+    #[inline(always)]
+    fn light_contribution(
+        &self,
+        scene: &Scene,
+        surface: &SurfaceHit,
+        bsdf: &LocalBsdf,
+        pmf: f32,
+        sample: &LightSample,
+        rays: &mut RayCounts,
+    ) -> Rgb {
         if sample.arriving == Rgb::ZERO || sample.pdf_w <= 0.0 {
             return Rgb::ZERO;
         }
@@ -177,7 +201,7 @@ impl PathTracer {
             return Rgb::ZERO;
         }
         rays.shadow += 1;
-        if scene.occluded(&surface.shadow_ray_to_light(&sample)) {
+        if scene.occluded(&surface.shadow_ray_to_light(sample)) {
             return Rgb::ZERO;
         }
         let light_pdf = pmf * sample.pdf_w;
