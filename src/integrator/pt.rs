@@ -4,10 +4,11 @@
 
 use super::{CameraSample, Integrator, IterationPass, IterationStart, RayCounts};
 use crate::embree::Ray;
+use crate::light::{Light, LightSample};
 use crate::material::{Bsdf, LocalBsdf, TransportMode};
 use crate::sampling::{russian_roulette, Sampler};
 use crate::scene::{Scene, SurfaceHit};
-use crate::spectrum::Rgb;
+use crate::spectrum::{contributes, Rgb};
 
 #[derive(Debug, Clone, Copy)]
 pub struct PathTracer {
@@ -57,6 +58,9 @@ impl PathTracer {
 
     /// The radiance arriving along `ray` (unit direction), whose closest hit `first` has been
     /// found already (by a packet query).
+    // Always inlined into its one caller, `PtPass::radiance`: out of line the camera ray and
+    // the first hit were copied to the stack once more for the call.
+    #[inline(always)]
     pub fn radiance(
         &self,
         scene: &Scene,
@@ -133,7 +137,9 @@ impl PathTracer {
                 break;
             };
             throughput /= survive;
-            if !throughput.is_finite() || throughput == Rgb::ZERO {
+            // The same decision as `!is_finite() || == ZERO`, in a few vector instructions
+            // instead of glam's integer tests of each channel's bits.
+            if !contributes(throughput) {
                 break;
             }
 
@@ -161,9 +167,32 @@ impl PathTracer {
         let Some((_, light, pmf, _)) = scene.lights.choose(u_light) else {
             return Rgb::ZERO;
         };
-        let Some(sample) = light.sample_incident(surface.point, u) else {
-            return Rgb::ZERO;
-        };
+        // The rest is inlined once per arm, so a triangle's sample stays in registers; through
+        // one `Option<LightSample>` for all lights (the other arms are calls returning it in
+        // memory) it was stored to the stack and loaded back.
+        match light {
+            Light::Triangle(l) => match l.sample_incident(surface.point, u) {
+                Some(sample) => self.light_contribution(scene, surface, bsdf, pmf, &sample, rays),
+                None => Rgb::ZERO,
+            },
+            _ => match light.sample_incident(surface.point, u) {
+                Some(sample) => self.light_contribution(scene, surface, bsdf, pmf, &sample, rays),
+                None => Rgb::ZERO,
+            },
+        }
+    }
+
+    /// What light sample `sample`, chosen with probability `pmf`, brings to `surface`.
+    #[inline(always)]
+    fn light_contribution(
+        &self,
+        scene: &Scene,
+        surface: &SurfaceHit,
+        bsdf: &LocalBsdf,
+        pmf: f32,
+        sample: &LightSample,
+        rays: &mut RayCounts,
+    ) -> Rgb {
         if sample.arriving == Rgb::ZERO || sample.pdf_w <= 0.0 {
             return Rgb::ZERO;
         }
@@ -172,7 +201,7 @@ impl PathTracer {
             return Rgb::ZERO;
         }
         rays.shadow += 1;
-        if scene.occluded(&surface.shadow_ray_to_light(&sample)) {
+        if scene.occluded(&surface.shadow_ray_to_light(sample)) {
             return Rgb::ZERO;
         }
         let light_pdf = pmf * sample.pdf_w;

@@ -80,7 +80,10 @@ pub enum Light {
 }
 
 impl Light {
-    #[inline]
+    // Always inlined, once per light sample: out of line, its `Option<LightSample>` is
+    // written to memory and read back by the caller, and a jump table dispatches. The
+    // sphere's and the environment's arms stay calls (they are long, around a `sincosf`).
+    #[inline(always)]
     pub fn sample_incident(&self, reference: Vec3, u: Vec2) -> Option<LightSample> {
         match self {
             Light::Triangle(l) => l.sample_incident(reference, u),
@@ -190,7 +193,9 @@ impl LightSet {
     }
 
     /// A light chosen in proportion to power, with its probability and `u` rescaled.
-    #[inline]
+    // Always inlined: called once per light sample, and out of line its four results go
+    // through memory (LLVM left it out of line with a plain `#[inline]`).
+    #[inline(always)]
     pub fn choose(&self, u: f32) -> Option<(usize, &Light, f32, f32)> {
         let selection = self.selection.as_ref()?;
         let (index, rescaled) = selection.sample(u);
