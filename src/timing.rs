@@ -133,7 +133,12 @@ static COLLECTED: Mutex<Vec<Local>> = Mutex::new(Vec::new());
 
 /// Runs `f`, timing it if profiling is on (every call for phases, one in [`SAMPLE_EVERY`]
 /// otherwise).
-#[inline]
+///
+/// Always inlined, with the timed path out of line and cold: the hook then adds only the
+/// mode's load and a branch to its caller, and leaves a wrapped call small enough to inline
+/// where it is called (with the timing inlined, the wrapped MIS weights kept a full frame and
+/// stayed out-of-line calls).
+#[inline(always)]
 pub fn time<R>(kind: Kind, f: impl FnOnce() -> R) -> R {
     if mode() != TIMING {
         return f();
@@ -143,19 +148,29 @@ pub fn time<R>(kind: Kind, f: impl FnOnce() -> R) -> R {
 
 /// Traces a single ray with `f`: [`time`]s it as `kind` ([`Kind::ClosestHit`] or
 /// [`Kind::Occlusion`]) if timing, records it if recording; one atomic load when off.
-#[inline]
+#[inline(always)]
 pub fn trace<R>(kind: Kind, ray: &Ray, f: impl FnOnce() -> R) -> R {
-    match mode() {
-        OFF => f(),
-        TIMING => timed(kind, f),
-        _ => {
-            record(ray, kind == Kind::Occlusion);
-            f()
-        }
+    let mode = mode();
+    if mode == OFF {
+        return f();
     }
+    profiled_trace(mode, kind, ray, f)
+}
+
+/// [`trace`] once profiling is known to be on: out of line, as for [`timed`].
+#[cold]
+#[inline(never)]
+fn profiled_trace<R>(mode: u8, kind: Kind, ray: &Ray, f: impl FnOnce() -> R) -> R {
+    if mode == TIMING {
+        return timed(kind, f);
+    }
+    record(ray, kind == Kind::Occlusion);
+    f()
 }
 
 /// [`time`] once timing is known to be on.
+#[cold]
+#[inline(never)]
 fn timed<R>(kind: Kind, f: impl FnOnce() -> R) -> R {
     let timed = LOCAL.with(|l| {
         let mut l = l.borrow_mut();
