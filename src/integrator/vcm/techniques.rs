@@ -200,40 +200,51 @@ impl<W: Weights> VcmPass<'_, W> {
     }
 
     /// Merges with the photons within the radius [tech. rep. (37)-(39)].
+    ///
+    /// Most queries find no photon (smallvcm-1: 970 merges in 25 485 queries), so the query's
+    /// set-up is what a merge costs: the gathering closure captures four references and reads
+    /// the settings it needs per photon, not per query.
     pub(super) fn merge(&self, at: &ViewVertex, scratch: &mut W::Scratch) -> Rgb {
         let Some(photons) = &self.photons else { return Rgb::ZERO };
-        let state = at.state;
-        let max_depth = self.engine.settings.max_depth;
-        let k = &self.k;
-        let ppm = self.engine.ppm;
         let mut sum = Rgb::ZERO;
         profile::time(Kind::PhotonQuery, || {
-            photons.for_each_within(at.surface.point, k.radius, |photon| {
-                let v = photon.arrival(&self.chunks);
-                let length = v.path_length + state.path_length;
-                if length > max_depth
-                    || self.engine.settings.path_length.is_some_and(|l| l != length)
-                {
-                    return;
-                }
-                let eval = at.bsdf.eval(v.wo, TransportMode::Radiance);
-                if eval.f == Rgb::ZERO {
-                    return;
-                }
-                let weight = if ppm {
-                    1.0
-                } else {
-                    let merge = MergeSample {
-                        chunks: &self.chunks,
-                        photon,
-                        camera_fwd_w: eval.pdf_w_fwd,
-                        camera_rev_w: eval.pdf_w_rev,
-                    };
-                    self.weights.merge(at, &merge, scratch)
-                };
-                sum += eval.f * v.throughput * weight;
+            photons.for_each_within(at.surface.point, self.k.radius, |photon| {
+                self.merge_photon(at, photon, scratch, &mut sum)
             })
         });
-        sum * k.vm_normalization
+        sum * self.k.vm_normalization
+    }
+
+    /// One photon of [`Self::merge`]: adds its weighted contribution to `sum`.
+    #[inline]
+    fn merge_photon(
+        &self,
+        at: &ViewVertex,
+        photon: &W::Photon,
+        scratch: &mut W::Scratch,
+        sum: &mut Rgb,
+    ) {
+        let v = photon.arrival(&self.chunks);
+        let length = v.path_length + at.state.path_length;
+        let settings = &self.engine.settings;
+        if length > settings.max_depth || settings.path_length.is_some_and(|l| l != length) {
+            return;
+        }
+        let eval = at.bsdf.eval(v.wo, TransportMode::Radiance);
+        if eval.f == Rgb::ZERO {
+            return;
+        }
+        let weight = if self.engine.ppm {
+            1.0
+        } else {
+            let merge = MergeSample {
+                chunks: &self.chunks,
+                photon,
+                camera_fwd_w: eval.pdf_w_fwd,
+                camera_rev_w: eval.pdf_w_rev,
+            };
+            self.weights.merge(at, &merge, scratch)
+        };
+        *sum += eval.f * v.throughput * weight;
     }
 }
