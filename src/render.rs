@@ -266,6 +266,10 @@ type TileFn = fn(
 ) -> Vec<Rgb>;
 
 /// One iteration of one tile: `N`-wide packets of primary rays, then each path on its own.
+///
+/// The pixels go row by row through the tile, `N` to a packet (a packet may span rows). The
+/// packet's arrays are the tile's, written lane by lane: a lane past a short last packet's end
+/// keeps an earlier ray but is not valid, and is neither traced nor read.
 fn render_tile<const N: usize>(
     scene: &Scene,
     camera: &Camera,
@@ -278,35 +282,46 @@ fn render_tile<const N: usize>(
 where
     Width<N>: PacketWidth,
 {
-    let pixels: Vec<(u32, u32)> =
-        (tile.y0..tile.y1).flat_map(|y| (tile.x0..tile.x1).map(move |x| (x, y))).collect();
+    let tile_width = tile.x1 - tile.x0;
+    let count = tile_width as usize * (tile.y1 - tile.y0) as usize;
     if !pass.traces_camera_paths() {
-        return vec![Rgb::ZERO; pixels.len()];
+        return vec![Rgb::ZERO; count];
     }
-    let mut out = Vec::with_capacity(pixels.len());
-    for chunk in pixels.chunks(N) {
-        let mut samplers: [Option<Sampler>; N] = std::array::from_fn(|_| None);
-        let mut packet = [Ray::new(camera.position, camera.forward); N];
-        let mut valid = [false; N];
-        for (lane, &(x, y)) in chunk.iter().enumerate() {
+    let mut out = Vec::with_capacity(count);
+    // Placeholders: every lane's sampler is replaced before its path uses it.
+    let mut samplers: [Sampler; N] = std::array::from_fn(|_| Sampler::from_seed(0));
+    let mut packet = [Ray::new(camera.position, camera.forward); N];
+    let mut valid = [false; N];
+    let mut pixels = [0usize; N];
+    let (mut x, mut y) = (tile.x0, tile.y0);
+    let mut remaining = count;
+    while remaining > 0 {
+        let len = remaining.min(N);
+        remaining -= len;
+        for lane in 0..N {
+            valid[lane] = lane < len;
+            if lane >= len {
+                continue;
+            }
             let index = y as u64 * settings.width as u64 + x as u64;
             let mut sampler = Sampler::new(settings.seed, iteration as u64, Stream::Camera, index);
             let jitter = sampler.next_2d();
             packet[lane] = camera.generate_ray(Vec2::new(x as f32, y as f32) + jitter);
-            valid[lane] = true;
-            samplers[lane] = Some(sampler);
+            samplers[lane] = sampler;
+            pixels[lane] = index as usize;
+            x += 1;
+            if x == tile.x1 {
+                (x, y) = (tile.x0, y + 1);
+            }
         }
-        timing::record_primary(&packet[..chunk.len()]);
+        timing::record_primary(&packet[..len]);
         let hits = timing::time(Kind::PrimaryPackets, || {
             scene.accel().intersect_packet(&packet, &valid, Coherence::Coherent)
         });
-        rays.primary += chunk.len() as u64;
-        for lane in 0..chunk.len() {
-            let Some(sampler) = samplers[lane].as_mut() else { continue };
-            let ray = packet[lane];
-            let first = hits[lane].map(|h| scene.surface_hit(&ray, &h));
-            let (x, y) = chunk[lane];
-            let pixel = y as usize * settings.width as usize + x as usize;
+        rays.primary += len as u64;
+        let lanes = samplers.iter_mut().zip(&packet).zip(&hits).zip(&pixels).take(len);
+        for (((sampler, &ray), hit), &pixel) in lanes {
+            let first = hit.map(|h| scene.surface_hit(&ray, &h));
             out.push(pass.radiance(CameraSample { ray, first, pixel }, sampler, rays));
         }
     }
