@@ -320,9 +320,10 @@ where
         });
         rays.primary += len as u64;
         let lanes = samplers.iter_mut().zip(&packet).zip(&hits).zip(&pixels).take(len);
-        for (((sampler, &ray), hit), &pixel) in lanes {
-            let first = hit.map(|h| scene.surface_hit(&ray, &h));
-            out.push(pass.radiance(CameraSample { ray, first, pixel }, sampler, rays));
+        for (((sampler, ray), hit), &pixel) in lanes {
+            // By reference and built in place: the ray and hit are not copied on the way.
+            let first = hit.as_ref().map(|h| scene.surface_hit(ray, h));
+            out.push(pass.radiance(CameraSample { ray: *ray, first, pixel }, sampler, rays));
         }
     }
     out
