@@ -442,6 +442,9 @@ impl Scene {
     }
 
     /// The closest surface along `ray` (whose direction must be unit length).
+    ///
+    /// Always inlined: the surface is then written straight into the caller's frame.
+    #[inline(always)]
     pub fn intersect(&self, ray: &Ray) -> Option<SurfaceHit> {
         let hit = timing::trace(Kind::ClosestHit, ray, || self.accel.intersect(ray));
         hit.map(|hit| self.surface_hit(ray, &hit))
