@@ -450,6 +450,9 @@ impl Scene {
         hit.map(|hit| self.surface_hit(ray, &hit))
     }
 
+    /// Always inlined, as [`Scene::intersect`]: the shadow ray goes from the caller's
+    /// registers into Embree's structure without a store and reload in between.
+    #[inline(always)]
     pub fn occluded(&self, ray: &Ray) -> bool {
         timing::trace(Kind::Occlusion, ray, || self.accel.occluded(ray))
     }
