@@ -8,6 +8,7 @@ use super::weights::{EmitterHit, EnvironmentHit, Link, MergeSample, NextEvent, W
 use super::Photon;
 use super::{is_positive, RayCounts, VcmPass};
 use crate::embree::Ray;
+use crate::light::{Light, LightSample};
 use crate::material::TransportMode;
 use crate::mis::sub_path::SubPathDensities;
 use crate::sampling::Sampler;
@@ -80,7 +81,34 @@ impl<W: Weights> VcmPass<'_, W> {
             return Rgb::ZERO;
         }
         let Some((_, light, pick, _)) = self.scene.lights.choose(u_pick) else { return Rgb::ZERO };
-        let Some(ls) = light.sample_incident(surface.point, u) else { return Rgb::ZERO };
+        // The rest is inlined once per arm, so a triangle's sample stays in registers; through
+        // one `Option<LightSample>` for all lights (the other arms are calls returning it in
+        // memory) it was stored to the stack and loaded back.
+        match light {
+            Light::Triangle(l) => match l.sample_incident(surface.point, u) {
+                Some(ls) => self.light_contribution(at, light, pick, &ls, rays, scratch),
+                None => Rgb::ZERO,
+            },
+            _ => match light.sample_incident(surface.point, u) {
+                Some(ls) => self.light_contribution(at, light, pick, &ls, rays, scratch),
+                None => Rgb::ZERO,
+            },
+        }
+    }
+
+    /// What light sample `ls` of `light`, chosen with probability `pick`, brings to view
+    /// vertex `at`, weighted.
+    #[inline(always)]
+    fn light_contribution(
+        &self,
+        at: &ViewVertex,
+        light: &Light,
+        pick: f32,
+        ls: &LightSample,
+        rays: &mut RayCounts,
+        scratch: &mut W::Scratch,
+    ) -> Rgb {
+        let surface = at.surface;
         if ls.arriving == Rgb::ZERO || !is_positive(ls.pdf_w) {
             return Rgb::ZERO;
         }
@@ -92,11 +120,11 @@ impl<W: Weights> VcmPass<'_, W> {
         let bsdf_fwd_w = if ls.delta { 0.0 } else { eval.pdf_w_fwd };
         // Visibility first: the general heuristics' weights cost more than a shadow ray.
         rays.shadow += 1;
-        if self.scene.occluded(&surface.shadow_ray_to_light(&ls)) {
+        if self.scene.occluded(&surface.shadow_ray_to_light(ls)) {
             return Rgb::ZERO;
         }
         let sample = NextEvent {
-            ls: &ls,
+            ls,
             light,
             point: surface.point,
             pick,
