@@ -112,41 +112,40 @@ impl Weights for PartialSumWeights {
         })
     }
 
+    // The weights below read their arguments out of the technique's description first and
+    // time a `move` closure of those values: a closure borrowing the description would have
+    // the caller build it in memory (the cold timed path takes the closure's address), where
+    // a connection's `Link` or a splat's `CameraLink` was stored field by field per call.
     fn connection(&self, at: &ViewVertex, link: &Link, _: &mut ()) -> f32 {
-        profile::time(Kind::Mis, || {
+        let (mis, view, light) = (&self.mis, &at.state.sums, &link.joined.vertex.sums);
+        let (camera_fwd_a, light_fwd_a) = (link.camera_fwd_a, link.light_fwd_a);
+        let (camera_rev_w, light_rev_w) = (link.camera_rev_w, link.light_rev_w);
+        profile::time(Kind::Mis, move || {
             vcm_sums::connection_weight(
-                &self.mis,
-                &at.state.sums,
-                &link.joined.vertex.sums,
-                link.camera_fwd_a,
-                link.light_fwd_a,
-                link.camera_rev_w,
-                link.light_rev_w,
+                mis,
+                view,
+                light,
+                camera_fwd_a,
+                light_fwd_a,
+                camera_rev_w,
+                light_rev_w,
             )
         })
     }
 
     fn light_tracing(&self, camera: &CameraLink, _: &mut ()) -> f32 {
-        profile::time(Kind::Mis, || {
-            let sums = &camera.joined.vertex.sums;
-            vcm_sums::camera_connection_weight(
-                &self.mis,
-                sums,
-                camera.camera_pdf_a,
-                camera.light_rev_w,
-            )
+        let (mis, sums) = (&self.mis, &camera.joined.vertex.sums);
+        let (camera_pdf_a, light_rev_w) = (camera.camera_pdf_a, camera.light_rev_w);
+        profile::time(Kind::Mis, move || {
+            vcm_sums::camera_connection_weight(mis, sums, camera_pdf_a, light_rev_w)
         })
     }
 
     fn merge(&self, at: &ViewVertex, merge: &MergeSample<SumsPhoton>, _: &mut ()) -> f32 {
-        profile::time(Kind::Mis, || {
-            vcm_sums::merge_weight(
-                &self.mis,
-                &at.state.sums,
-                &merge.photon.sums,
-                merge.camera_fwd_w,
-                merge.camera_rev_w,
-            )
+        let (mis, view, light) = (&self.mis, &at.state.sums, &merge.photon.sums);
+        let (camera_fwd_w, camera_rev_w) = (merge.camera_fwd_w, merge.camera_rev_w);
+        profile::time(Kind::Mis, move || {
+            vcm_sums::merge_weight(mis, view, light, camera_fwd_w, camera_rev_w)
         })
     }
 }
